@@ -1,0 +1,1 @@
+"""Benchmarks (`make bench`). Each ``bench_<section>.py`` exposes ``run() -> list[Row]``."""

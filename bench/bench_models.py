@@ -1,0 +1,108 @@
+"""Controller step cost on the Ant "high" net (28-256-128-8), relative to a plain forward.
+
+Every figure is a median over repeated batches, all timed in this one run, so the
+ratios compare like with like on a shared, noisy machine.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+import wnchl
+from bench.common import Row, median_time
+from wnchl.models.base import role_coefficients
+from wnchl.nets import Net
+
+SIZES = (28, 256, 128, 8)
+
+
+def _plain_forward(weights: list[np.ndarray]):
+    def f(obs: np.ndarray) -> np.ndarray:
+        a = np.tanh(obs)
+        for w in weights:
+            a = np.tanh(a @ w)
+        return a
+    return f
+
+
+def _naive_wnchl_step(ctrl) -> None:
+    """WNcHL with the weights rebuilt from the window (dense 2ΔW = U Vᵀ per slot)."""
+    net = ctrl.net
+    win = ctrl.window[0, : ctrl.filled]
+    a = np.tanh(np.zeros(net.sizes[0]))
+    for l in range(1, net.n_layers + 1):
+        kp, k0, lq, l0 = role_coefficients(ctrl.rules, net, l)
+        w = np.zeros((net.sizes[l - 1], net.sizes[l]))
+        for k in range(win.shape[0]):
+            u = win[k, net.layer_slice(l - 1)][:, None] * kp[0] + k0[0]
+            v = win[k, net.layer_slice(l)][:, None] * lq[0] + l0[0]
+            w += 0.5 * (u @ v.T)
+        a = np.tanh(a @ w)
+
+
+def macs(sizes: tuple[int, ...], mw: int) -> tuple[int, int, int]:
+    """Multiply-adds per step: (low-rank structured, low-rank dense-8, naive rebuild).
+
+    Structured = MODELS.md's sums (what the C does): per slot x∘p^k and 4 pre sums
+    (5 n_in) and ~6 terms per post neuron, plus 4 slot-free sums per side.
+    Dense-8 = the numpy form: x·U and s·V over all 8 columns per slot, plus filling
+    one slot's U and V. Naive = rebuilding W (4 product terms per synapse per slot,
+    constant factors precomputed) then the forward pass.
+    """
+    structured = dense = naive = 0
+    for n_in, n_out in zip(sizes[:-1], sizes[1:], strict=True):
+        structured += mw * (5 * n_in + 6 * n_out) + 4 * (n_in + n_out)
+        dense += 8 * mw * (n_in + n_out) + 8 * (n_in + n_out)
+        naive += mw * 4 * n_in * n_out + n_in * n_out
+    return structured, dense, naive
+
+
+def run() -> list[Row]:
+    rng = np.random.default_rng(0)
+    net = Net(SIZES)
+    rules = rng.uniform(-1, 1, (net.n_neurons, 5))
+    obs = rng.normal(size=SIZES[0])
+    weights = [rng.uniform(-0.1, 0.1, (a, b)) for a, b in zip(SIZES[:-1], SIZES[1:], strict=True)]
+
+    plain = _plain_forward(weights)
+    t_plain = median_time(lambda: plain(obs))
+
+    nchl = wnchl.make_policy("nchl", SIZES, rules, eta=0.0).controller()  # η=0: weights stay put
+    nchl.reset()
+    t_nchl = median_time(lambda: nchl.step(obs))
+
+    wn = wnchl.make_policy("wnchl", SIZES, rules * 0.1, mw=2).controller()
+    wn.reset()
+    wn.step(obs)
+    wn.step(obs)  # window full
+    t_wn = median_time(lambda: wn.step(obs))
+    t_naive = median_time(lambda: _naive_wnchl_step(wn))
+
+    p = 40
+    pols = [wnchl.make_policy("nchl", SIZES, rng.uniform(-1, 1, rules.shape), eta=0.0)
+            for _ in range(p)]
+    single32 = pols[0].controller(np.float32)
+    single32.reset()
+    obs32 = obs.astype(np.float32)
+    t_single32 = median_time(lambda: single32.step(obs32))
+    batch = wnchl.batch_controller(pols, np.float32)
+    batch.reset()
+    obs_b = np.tile(obs32, (p, 1))
+    t_batch = median_time(lambda: batch.step(obs_b), repeat=9) / p
+
+    low, dense, naive = macs(SIZES, 2)
+    r_nchl, r_wn = t_nchl / t_plain, t_wn / t_plain
+    r_batch = t_batch / t_single32
+    return [
+        Row("models", "plain forward 28-256-128-8 (f64)", t_plain * 1e6, "us"),
+        Row("models", "NcHL step / plain forward", r_nchl, "x", "<= 8", r_nchl <= 8),
+        Row("models", "WNcHL Mw=2 step / plain forward", r_wn, "x", "<= 5", r_wn <= 5),
+        Row("models", "naive WNcHL rebuild / plain forward", t_naive / t_plain, "x"),
+        Row("models", "naive rebuild / low-rank WNcHL (time)", t_naive / t_wn, "x"),
+        Row("models", "MACs/step low-rank WNcHL Mw=2 (structured)", low, ""),
+        Row("models", "MACs/step low-rank WNcHL Mw=2 (numpy dense-8)", dense, ""),
+        Row("models", "MACs/step naive rebuild Mw=2", naive, ""),
+        Row("models", "MAC ratio naive / low-rank", naive / low, "x", "~30"),
+        Row("models", "batched P=40 f32 NcHL per-ctrl / single f32", r_batch, "x", "<= 0.5",
+            r_batch <= 0.5),
+    ]

@@ -1,0 +1,169 @@
+"""The three controllers against naive loops, against each other, batched, float32."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from naive import NaiveHL, NaiveNcHL, NaiveWNcHL
+
+import wnchl
+from wnchl.models.nchl import initial_weights
+from wnchl.nets import Net
+
+
+def random_net(rng: np.random.Generator) -> tuple[int, ...]:
+    depth = int(rng.integers(2, 5))
+    return tuple(int(x) for x in rng.integers(1, 7, size=depth))
+
+
+def drive(ctrl, obs_seq: np.ndarray) -> np.ndarray:
+    ctrl.reset()
+    return np.stack([ctrl.step(o) for o in obs_seq])
+
+
+@pytest.mark.parametrize("mw", [1, 2, 5])
+@pytest.mark.parametrize("case", range(3))
+def test_wnchl_matches_naive_weight_rebuild(mw: int, case: int) -> None:
+    rng = np.random.default_rng(100 * mw + case)
+    sizes = random_net(rng)
+    rules = rng.uniform(-1, 1, (Net(sizes).n_neurons, 5))
+    obs = rng.normal(0, 2, (200, sizes[0]))
+    fast = drive(wnchl.make_policy("wnchl", sizes, rules, mw=mw).controller(), obs)
+    slow = drive(NaiveWNcHL(sizes, rules, mw), obs)
+    assert np.max(np.abs(fast - slow)) < 1e-10
+
+
+@pytest.mark.parametrize("activation", ["tanh", "identity"])
+def test_nchl_matches_naive_loops(activation: str) -> None:
+    rng = np.random.default_rng(7)
+    sizes = (4, 6, 5, 3)
+    rules = rng.uniform(-1, 1, (Net(sizes).n_neurons, 5))
+    obs = rng.normal(0, 1, (60, sizes[0]))
+    policy = wnchl.make_policy("nchl", sizes, rules, w0="uniform", seed=3,
+                               input_activation=activation)
+    w0 = initial_weights(sizes, "uniform", 3)
+    fast = drive(policy.controller(), obs)
+    slow = drive(NaiveNcHL(sizes, rules, w0=w0, input_activation=activation), obs)
+    assert np.max(np.abs(fast - slow)) < 1e-10
+
+
+def test_hl_matches_naive_loops() -> None:
+    rng = np.random.default_rng(8)
+    sizes = (3, 5, 2)
+    rules = rng.uniform(-1, 1, (Net(sizes).n_synapses, 5))
+    obs = rng.normal(0, 1, (60, 3))
+    fast = drive(wnchl.make_policy("hl", sizes, rules).controller(), obs)
+    slow = drive(NaiveHL(sizes, rules), obs)
+    assert np.max(np.abs(fast - slow)) < 1e-10
+
+
+def test_wnchl_with_long_window_equals_nchl_from_zero() -> None:
+    rng = np.random.default_rng(1)
+    sizes = (6, 9, 4)
+    rules = rng.uniform(-1, 1, (Net(sizes).n_neurons, 5))
+    steps = 40
+    obs = rng.normal(0, 1, (steps, 6))
+    a = drive(wnchl.make_policy("wnchl", sizes, rules, mw=steps).controller(), obs)
+    b = drive(wnchl.make_policy("nchl", sizes, rules, w0="zeros").controller(), obs)
+    assert np.max(np.abs(a - b)) < 1e-10
+    # A short window forgets, so it must differ: the test above can fail.
+    c = drive(wnchl.make_policy("wnchl", sizes, rules, mw=2).controller(), obs)
+    assert np.max(np.abs(c - b)) > 1e-3
+
+
+def test_nchl_with_zero_eta_keeps_its_weights() -> None:
+    rng = np.random.default_rng(2)
+    sizes = (5, 8, 3)
+    rules = rng.uniform(-1, 1, (Net(sizes).n_neurons, 5))
+    ctrl = wnchl.make_policy("nchl", sizes, rules, eta=0.0, w0="uniform", seed=5).controller()
+    before = [w.copy() for w in ctrl.weights]
+    for o in rng.normal(size=(50, 5)):
+        ctrl.step(o)
+    for w, w0 in zip(ctrl.weights, before, strict=True):
+        np.testing.assert_array_equal(w, w0)
+
+
+def test_uniform_rules_make_nchl_equal_hl_with_squared_c_and_d() -> None:
+    rng = np.random.default_rng(3)
+    sizes = (4, 7, 3)
+    net = Net(sizes)
+    eta, a, b, c, d = 0.3, 0.7, -0.4, 0.9, -0.6
+    n_rules = np.tile([eta, a, b, c, d], (net.n_neurons, 1))
+    h_rules = np.tile([eta, a, b, c * c, d * d], (net.n_synapses, 1))
+    obs = rng.normal(size=(80, 4))
+    x = drive(wnchl.make_policy("nchl", sizes, n_rules).controller(), obs)
+    y = drive(wnchl.make_policy("hl", sizes, h_rules).controller(), obs)
+    assert np.max(np.abs(x - y)) < 1e-12
+
+
+@pytest.mark.parametrize("model", ["hl", "nchl", "wnchl"])
+def test_batched_equals_single(model: str) -> None:
+    rng = np.random.default_rng(4)
+    sizes = (5, 6, 3)
+    shape = Net(sizes).table_shape(model)
+    mw = 3 if model == "wnchl" else None
+    policies = [wnchl.make_policy(model, sizes, rng.uniform(-1, 1, shape), mw=mw, w0="zeros")
+                for _ in range(6)]
+    obs = rng.normal(size=(30, 6, 5))
+    batch = wnchl.batch_controller(policies)
+    batch.reset()
+    out = np.stack([batch.step(o) for o in obs])  # (T, P, n_out)
+    for k, p in enumerate(policies):
+        single = drive(p.controller(), obs[:, k])
+        assert np.max(np.abs(out[:, k] - single)) < 1e-12
+
+
+@pytest.mark.parametrize("model", ["nchl", "wnchl"])
+def test_float32_tracks_float64(model: str) -> None:
+    # Every activation is a tanh output in [-1, 1] and every rule value is in [-1, 1],
+    # so one weight increment is at most ½·2·(1+1+1+1) = 4 in size and carries a relative
+    # rounding error of a few float32 ulps (~1e-7). With η = 0.1 and a small window the
+    # accumulated weights stay O(1); tanh is 1-Lipschitz, so the action error over 100
+    # steps stays within ~100 steps × few ulps × fan-in ≈ 1e-4. We test 1e-3 over 100 steps.
+    rng = np.random.default_rng(5)
+    sizes = (8, 16, 4)
+    rules = rng.uniform(-1, 1, (Net(sizes).n_neurons, 5))
+    mw = 2 if model == "wnchl" else None
+    policy = wnchl.make_policy(model, sizes, rules, mw=mw, eta=0.1)
+    obs = rng.normal(size=(100, 8))
+    a64 = drive(policy.controller(np.float64), obs)
+    a32 = drive(policy.controller(np.float32), obs)
+    assert a32.dtype == np.float32
+    assert np.max(np.abs(a64 - a32)) < 1e-3
+
+
+def test_activations_and_preactivations_are_exposed() -> None:
+    rng = np.random.default_rng(6)
+    sizes = (3, 4, 2)
+    ctrl = wnchl.make_policy("wnchl", sizes, rng.uniform(-1, 1, (9, 5)), mw=2).controller()
+    ctrl.reset()
+    ctrl.step(rng.normal(size=3))
+    obs = rng.normal(size=3)
+    act = ctrl.step(obs)
+    np.testing.assert_allclose(ctrl.activations[0], np.tanh(obs))
+    np.testing.assert_allclose(ctrl.activations[-1], act)
+    assert ctrl.preactivations[0] is None
+    np.testing.assert_allclose(np.tanh(ctrl.preactivations[2]), act)
+
+
+def test_first_wnchl_step_has_zero_weights() -> None:
+    ctrl = wnchl.make_policy("wnchl", (3, 2), np.ones((5, 5)), mw=2).controller()
+    ctrl.reset()
+    np.testing.assert_array_equal(ctrl.step(np.ones(3)), np.zeros(2))
+    assert np.all(ctrl.step(np.ones(3)) != 0)
+
+
+def test_reset_restarts_the_episode() -> None:
+    rng = np.random.default_rng(9)
+    sizes = (4, 5, 2)
+    for model, mw in (("nchl", None), ("wnchl", 3), ("hl", None)):
+        shape = Net(sizes).table_shape(model)
+        ctrl = wnchl.make_policy(model, sizes, rng.uniform(-1, 1, shape), mw=mw).controller()
+        obs = rng.normal(size=(20, 4))
+        np.testing.assert_array_equal(drive(ctrl, obs), drive(ctrl, obs))
+
+
+def test_bad_observation_shape_is_a_clear_error() -> None:
+    ctrl = wnchl.make_policy("nchl", (3, 2), np.zeros((5, 5))).controller()
+    with pytest.raises(wnchl.WnchlError, match=r"observation must have shape \(3,\)"):
+        ctrl.step(np.zeros(4))

@@ -1,0 +1,1 @@
+"""One module per ``wnchl`` subcommand (see ``wnchl.cli``)."""

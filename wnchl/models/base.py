@@ -1,0 +1,124 @@
+"""Shared machinery of the plastic controllers.
+
+Every controller is written once, population-batched: arrays carry a leading
+axis of P controllers. A single controller is the P = 1 case with the batch axis
+hidden (``step(obs)`` takes ``(n_0,)`` and returns ``(n_L,)``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from wnchl.errors import WnchlError
+from wnchl.nets import Net
+
+INPUT_ACTIVATIONS = ("tanh", "identity")
+
+
+def check_dtype(dtype: object) -> np.dtype:
+    dt = np.dtype(dtype)  # type: ignore[call-overload]
+    if dt not in (np.float32, np.float64):
+        raise WnchlError(f"dtype must be float32 or float64, got {dt}")
+    return dt
+
+
+def check_input_activation(name: str) -> str:
+    if name not in INPUT_ACTIVATIONS:
+        raise WnchlError(
+            f"unknown input activation {name!r} (expected one of {', '.join(INPUT_ACTIVATIONS)})"
+        )
+    return name
+
+
+def role_coefficients(rules: np.ndarray, net: Net, l: int) -> tuple[np.ndarray, ...]:
+    """Constant factors of ``2ΔW = U Vᵀ`` for weight layer l (1-based), batched.
+
+    ``rules`` is (P, N, 5). With p = pre activations and q = post activations
+    (MODELS.md): ``U = p ⊗ Kp + K0`` and ``V = q ⊗ Lq + L0``, where the columns are
+    ``U = [ηA∘p, A∘p, η, 1, ηC∘p, C∘p, ηD, D]`` and
+    ``V = [1, η, B∘q, ηB∘q, C∘q, ηC∘q, D, ηD]``.
+    Returns ``(Kp, K0, Lq, L0)`` of shapes (P, n_in, 8), (P, n_in, 8), (P, n_out, 8),
+    (P, n_out, 8).
+    """
+    pre = rules[:, net.layer_slice(l - 1)]
+    post = rules[:, net.layer_slice(l)]
+    e, a, c, d = pre[..., 0], pre[..., 1], pre[..., 3], pre[..., 4]
+    z = np.zeros_like(e)
+    kp = np.stack([e * a, a, z, z, e * c, c, z, z], axis=-1)
+    k0 = np.stack([z, z, e, np.ones_like(e), z, z, e * d, d], axis=-1)
+    e, b, c, d = post[..., 0], post[..., 2], post[..., 3], post[..., 4]
+    z = np.zeros_like(e)
+    lq = np.stack([z, z, b, e * b, c, e * c, z, z], axis=-1)
+    l0 = np.stack([np.ones_like(e), e, z, z, z, z, d, e * d], axis=-1)
+    return kp, k0, lq, l0
+
+
+class PlasticBase:
+    """Common state and interface: reset(), step(obs), activations, preactivations."""
+
+    model = ""
+
+    def __init__(
+        self,
+        sizes: tuple[int, ...],
+        rules: np.ndarray,
+        *,
+        input_activation: str = "tanh",
+        dtype: object = np.float64,
+        batched: bool = False,
+    ) -> None:
+        self.net = Net(tuple(sizes))
+        self.dtype = check_dtype(dtype)
+        self.input_activation = check_input_activation(input_activation)
+        rules = np.asarray(rules, dtype=np.float64)
+        if rules.ndim == 2:
+            rules = rules[None]
+        expected = self.net.table_shape(self.model)
+        if rules.ndim != 3 or rules.shape[1:] != expected:
+            raise WnchlError(
+                f"{self.model} rules for sizes {self.net.sizes} must have shape "
+                f"{expected} (or (P, *{expected}) batched), got {rules.shape}"
+            )
+        self.batched = batched
+        self.population = rules.shape[0]
+        if not batched and self.population != 1:
+            raise WnchlError("a single controller takes one rule table; use batch_controller")
+        self.rules = rules.astype(self.dtype)
+        self.n_in = self.net.sizes[0]
+        self.n_out = self.net.sizes[-1]
+        self._acts: list[np.ndarray] = []
+        self._pre: list[np.ndarray | None] = []
+
+    # --- public interface --------------------------------------------------------
+    def reset(self) -> None:
+        raise NotImplementedError
+
+    def step(self, obs: np.ndarray) -> np.ndarray:
+        x = np.asarray(obs, dtype=self.dtype)
+        want = (self.population, self.n_in) if self.batched else (self.n_in,)
+        if x.shape != want:
+            raise WnchlError(f"observation must have shape {want}, got {x.shape}")
+        a0 = np.tanh(x) if self.input_activation == "tanh" else x.copy()
+        out = self._step(a0.reshape(self.population, self.n_in))
+        return out if self.batched else out[0]
+
+    @property
+    def activations(self) -> list[np.ndarray]:
+        """Post-activations of every layer at the last step (layer 0 = φ(obs))."""
+        return self._acts if self.batched else [a[0] for a in self._acts]
+
+    @property
+    def preactivations(self) -> list[np.ndarray | None]:
+        """Pre-activations of every non-input layer at the last step (None for layer 0)."""
+        if self.batched:
+            return self._pre
+        return [None if p is None else p[0] for p in self._pre]
+
+    # --- for subclasses ----------------------------------------------------------
+    def _step(self, a0: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+
+def vecmat(x: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Batched row-vector times matrix: (P, n) @ (P, n, m) -> (P, m)."""
+    return np.matmul(x[:, None, :], w)[:, 0, :]

@@ -1,0 +1,66 @@
+"""HL: the ABCD rule with one rule per synapse (5W parameters)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from wnchl.models.base import PlasticBase, vecmat
+from wnchl.models.nchl import initial_weights
+
+
+class HL(PlasticBase):
+    """``Δw_ij = η_ij (A_ij a_i + B_ij a_j + C_ij a_i a_j + D_ij)`` per synapse.
+
+    The (W, 5) rule table is in synapse order (``wnchl.nets``): layer by layer,
+    pre-neuron major. η is folded into A..D once, since only the products matter.
+    """
+
+    model = "hl"
+
+    def __init__(
+        self,
+        sizes: tuple[int, ...],
+        rules: np.ndarray,
+        *,
+        w0: str = "zeros",
+        seed: int = 0,
+        input_activation: str = "tanh",
+        dtype: object = np.float64,
+        batched: bool = False,
+    ) -> None:
+        super().__init__(
+            sizes, rules, input_activation=input_activation, dtype=dtype, batched=batched
+        )
+        self.w0 = w0
+        self.seed = seed
+        self._w0 = [w.astype(self.dtype) for w in initial_weights(self.net.sizes, w0, seed)]
+        p = self.population
+        self._coef = []
+        offs = self.net.synapse_offsets
+        shapes = zip(self.net.sizes[:-1], self.net.sizes[1:], strict=True)
+        for l, (n_in, n_out) in enumerate(shapes):
+            r = self.rules[:, offs[l] : offs[l + 1]].reshape(p, n_in, n_out, 5)
+            eta = r[..., 0]
+            self._coef.append(tuple(np.ascontiguousarray(eta * r[..., k]) for k in range(1, 5)))
+        self.weights = [np.empty((p, *w.shape), dtype=self.dtype) for w in self._w0]
+        self.reset()
+
+    def reset(self) -> None:
+        for w, w0 in zip(self.weights, self._w0, strict=True):
+            w[...] = w0
+        self._acts, self._pre = [], []
+
+    def _step(self, a0: np.ndarray) -> np.ndarray:
+        acts = [a0]
+        pres: list[np.ndarray | None] = [None]
+        for w in self.weights:
+            z = vecmat(acts[-1], w)
+            pres.append(z)
+            acts.append(np.tanh(z))
+        for l, w in enumerate(self.weights):
+            ea, eb, ec, ed = self._coef[l]
+            p = acts[l][:, :, None]
+            q = acts[l + 1][:, None, :]
+            w += ea * p + eb * q + ec * (p * q) + ed
+        self._acts, self._pre = acts, pres
+        return acts[-1]

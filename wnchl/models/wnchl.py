@@ -1,0 +1,87 @@
+"""WNcHL: weightless NcHL. No weight is stored; the window of the last M_w
+activation vectors is all the state.
+
+The effective weights are ``Wᵗ = Σ_k ΔW(aᵗ⁻ᵏ)`` and ``2ΔW(a) = U Vᵀ`` with
+``U = p ⊗ Kp + K0`` (n_in × 8) and ``V = q ⊗ Lq + L0`` (n_out × 8) built from the
+pre activations p and post activations q of one window slot (MODELS.md, the
+low-rank identity). So ``x·W = ½ Σ_k (x·U_k) V_kᵀ``: with every slot's U_k and
+V_k side by side as ``n × 8M_w`` blocks this is two skinny matrix-vector
+products per layer, O(M_w (n_in + n_out)), and no n_in × n_out array is ever
+formed. The blocks are a cache derived from the window, filled once per step
+when an activation vector enters; an empty slot has zero blocks and adds
+nothing, so the first step sees W⁰ = 0. The generated C keeps only the window
+(the minimal memory) and forms the same products on the fly.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from wnchl.errors import WnchlError
+from wnchl.models.base import PlasticBase, role_coefficients
+
+
+class WNcHL(PlasticBase):
+    model = "wnchl"
+
+    def __init__(
+        self,
+        sizes: tuple[int, ...],
+        rules: np.ndarray,
+        *,
+        mw: int,
+        input_activation: str = "tanh",
+        dtype: object = np.float64,
+        batched: bool = False,
+    ) -> None:
+        super().__init__(
+            sizes, rules, input_activation=input_activation, dtype=dtype, batched=batched
+        )
+        if int(mw) != mw or mw < 1:
+            raise WnchlError(f"WNcHL needs a window M_w >= 1, got {mw!r}")
+        self.mw = int(mw)
+        p = self.population
+        self._coef = []
+        # Slot k owns rows 8k..8k+7 of both caches, so filling a slot is a contiguous write.
+        self._ut: list[np.ndarray] = []  # per layer (P, 8·M_w, n_in): ½Uᵀ of every slot
+        self._vt: list[np.ndarray] = []  # per layer (P, 8·M_w, n_out): Vᵀ of every slot
+        for l in range(1, self.net.n_layers + 1):
+            kp, k0, lq, l0 = role_coefficients(self.rules, self.net, l)
+            self._coef.append(tuple(np.ascontiguousarray(c.transpose(0, 2, 1))
+                                    for c in (0.5 * kp, 0.5 * k0, lq, l0)))
+            n_in, n_out = self.net.sizes[l - 1], self.net.sizes[l]
+            self._ut.append(np.zeros((p, 8 * self.mw, n_in), dtype=self.dtype))
+            self._vt.append(np.zeros((p, 8 * self.mw, n_out), dtype=self.dtype))
+        # The window itself: window[:, slot] = all N activations of one past step.
+        self.window = np.zeros((p, self.mw, self.net.n_neurons), dtype=self.dtype)
+        self.reset()
+
+    def reset(self) -> None:
+        self.window[...] = 0
+        for ut, vt in zip(self._ut, self._vt, strict=True):
+            ut[...] = 0
+            vt[...] = 0
+        self.filled = 0  # K = min(t, M_w): only steps that happened count
+        self.head = 0  # next slot to overwrite (the sum over slots is order-free)
+        self._acts, self._pre = [], []
+
+    def _step(self, a0: np.ndarray) -> np.ndarray:
+        acts = [a0]
+        pres: list[np.ndarray | None] = [None]
+        for ut, vt in zip(self._ut, self._vt, strict=True):
+            s = np.matmul(ut, acts[-1][:, :, None])  # (P, 8·M_w, 1): x·U_k for every slot
+            z = np.matmul(s.transpose(0, 2, 1), vt)[:, 0, :]
+            pres.append(z)
+            acts.append(np.tanh(z))
+        # aᵗ enters the window: overwrite the oldest slot and its U/V blocks.
+        k = self.head
+        rows = slice(8 * k, 8 * k + 8)
+        for l, (ut, vt) in enumerate(zip(self._ut, self._vt, strict=True)):
+            kpt, k0t, lqt, l0t = self._coef[l]
+            np.add(acts[l][:, None, :] * kpt, k0t, out=ut[:, rows, :])
+            np.add(acts[l + 1][:, None, :] * lqt, l0t, out=vt[:, rows, :])
+        np.concatenate(acts, axis=1, out=self.window[:, k])
+        self.head = (k + 1) % self.mw
+        self.filled = min(self.filled + 1, self.mw)
+        self._acts, self._pre = acts, pres
+        return acts[-1]

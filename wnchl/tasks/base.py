@@ -1,0 +1,164 @@
+"""Tasks by name: what a controller must look like for a task and how it is scored.
+
+A :class:`Task` bundles the preset's layer sizes and fixed η (if any) with a
+factory for environments and a factory for fitness trackers. Environments follow
+Gymnasium's contract (``reset(seed=, options=) -> obs, info``;
+``step(a) -> obs, reward, terminated, truncated, info``) without depending on it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from wnchl.errors import WnchlError
+
+
+class Env(Protocol):
+    """The Gymnasium-style environment contract every task's env follows."""
+
+    observation_size: int
+    action_size: int
+
+    def reset(
+        self, *, seed: int | None = None, options: dict | None = None
+    ) -> tuple[np.ndarray, dict]: ...
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]: ...
+
+    def close(self) -> None: ...
+
+
+class Fitness(Protocol):
+    """Turns one episode's stream of (reward, info) into the task's fitness.
+
+    ``start`` sees the info returned by ``reset``; ``update`` sees each step's
+    reward and info and returns True to end the episode early (the Ant's
+    no-progress rule, for example). ``value`` is the fitness so far; ``extras``
+    are other figures worth reporting (the env's own return, velocity, ...).
+    """
+
+    def start(self, info: dict) -> None: ...
+
+    def update(self, reward: float, info: dict) -> bool: ...
+
+    @property
+    def value(self) -> float: ...
+
+    def extras(self) -> dict[str, float]: ...
+
+
+class ReturnFitness:
+    """Fitness = sum of the env's rewards (the default for Gymnasium tasks)."""
+
+    def __init__(self) -> None:
+        self._total = 0.0
+
+    def start(self, info: dict) -> None:
+        self._total = 0.0
+
+    def update(self, reward: float, info: dict) -> bool:
+        self._total += float(reward)
+        return False
+
+    @property
+    def value(self) -> float:
+        return self._total
+
+    def extras(self) -> dict[str, float]:
+        return {"env_return": self._total}
+
+
+@dataclass(frozen=True)
+class Task:
+    """A named task: network sizes, η setting, env and fitness factories.
+
+    Attributes:
+        name: registry name, e.g. ``"ant-medium"``.
+        sizes: layer sizes ``(n_0, ..., n_L)`` of the preset's network.
+        fixed_eta: the η shared by every neuron (VSR: 0.1), or None when η is evolved.
+        env_factory: ``env_factory(seed)`` builds one environment (one physics world).
+        fitness_factory: builds a fresh :class:`Fitness` tracker per episode.
+        max_steps: episode length limit in control steps.
+        dt: control period in seconds (for reporting rates).
+        options: extra preset settings (sensor config, terrain, ...), for the record.
+    """
+
+    name: str
+    sizes: tuple[int, ...]
+    fixed_eta: float | None
+    env_factory: Callable[[int | None], Env]
+    fitness_factory: Callable[[], Fitness] = ReturnFitness
+    max_steps: int = 1000
+    dt: float = 1.0
+    options: dict[str, Any] = field(default_factory=dict)
+
+    def make_env(self, seed: int | None = None) -> Env:
+        """Build one environment. Reuse it across episodes: ``env.reset(seed=...)``."""
+        return self.env_factory(seed)
+
+    def make_fitness(self) -> Fitness:
+        return self.fitness_factory()
+
+    @property
+    def n_in(self) -> int:
+        return self.sizes[0]
+
+    @property
+    def n_out(self) -> int:
+        return self.sizes[-1]
+
+
+_EXACT: dict[str, Callable[..., Task]] = {}
+_PREFIX: dict[str, Callable[..., Task]] = {}
+_LOADED = False
+
+
+def register_task(name: str, factory: Callable[..., Task], *, prefix: bool = False) -> None:
+    """Register ``factory(name, **kwargs) -> Task`` under an exact name or a prefix.
+
+    Prefix factories (``"gym:"``, ``"hilly-"`` style) receive the full name.
+    """
+    (_PREFIX if prefix else _EXACT)[name] = factory
+
+
+def _load_builtin_tasks() -> None:
+    global _LOADED
+    if _LOADED:
+        return
+    _LOADED = True
+    import importlib
+
+    # Each module registers its presets on import; a missing optional one is skipped.
+    for mod in ("wnchl.tasks.ant", "wnchl.tasks.vsr", "wnchl.tasks.gym"):
+        try:
+            importlib.import_module(mod)
+        except ModuleNotFoundError as exc:  # module not written yet or optional dep missing
+            if exc.name is None or not exc.name.startswith("wnchl"):
+                continue
+            if exc.name != mod:
+                raise
+
+
+def task_names() -> list[str]:
+    """Every registered exact task name, sorted (prefix families are listed as 'prefix*')."""
+    _load_builtin_tasks()
+    return sorted(_EXACT) + sorted(p + "*" for p in _PREFIX)
+
+
+def make_task(name: str, **kwargs: Any) -> Task:
+    """Look up a task by name.
+
+    E.g. ``make_task("ant-medium")`` or ``make_task("gym:Pendulum-v1", hidden=16)``.
+    """
+    _load_builtin_tasks()
+    if name in _EXACT:
+        return _EXACT[name](name, **kwargs)
+    for prefix, factory in _PREFIX.items():
+        if name.startswith(prefix):
+            return factory(name, **kwargs)
+    known = ", ".join(task_names()) or "none"
+    raise WnchlError(f"unknown task {name!r} (known: {known})")
