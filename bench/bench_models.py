@@ -65,18 +65,26 @@ def run() -> list[Row]:
     weights = [rng.uniform(-0.1, 0.1, (a, b)) for a, b in zip(SIZES[:-1], SIZES[1:], strict=True)]
 
     plain = _plain_forward(weights)
-    t_plain = median_time(lambda: plain(obs))
-
     nchl = wnchl.make_policy("nchl", SIZES, rules, eta=0.0).controller()  # η=0: weights stay put
     nchl.reset()
-    t_nchl = median_time(lambda: nchl.step(obs))
-
     wn = wnchl.make_policy("wnchl", SIZES, rules * 0.1, mw=2).controller()
     wn.reset()
     wn.step(obs)
     wn.step(obs)  # window full
-    t_wn = median_time(lambda: wn.step(obs))
-    t_naive = median_time(lambda: _naive_wnchl_step(wn))
+    # Interleaved rounds, ratios per round: a load change on this shared machine hits
+    # numerator and denominator alike. Medians over rounds.
+    rounds = {"plain": [], "nchl": [], "wnchl": [], "naive": []}
+    for _ in range(7):
+        rounds["plain"].append(median_time(lambda: plain(obs), repeat=3))
+        rounds["nchl"].append(median_time(lambda: nchl.step(obs), repeat=3))
+        rounds["wnchl"].append(median_time(lambda: wn.step(obs), repeat=3))
+        rounds["naive"].append(median_time(lambda: _naive_wnchl_step(wn), repeat=3))
+    t = {k: np.array(v) for k, v in rounds.items()}
+    t_plain = float(np.median(t["plain"]))
+    r_nchl = float(np.median(t["nchl"] / t["plain"]))
+    r_wn = float(np.median(t["wnchl"] / t["plain"]))
+    r_naive = float(np.median(t["naive"] / t["plain"]))
+    r_naive_wn = float(np.median(t["naive"] / t["wnchl"]))
 
     p = 40
     pols = [wnchl.make_policy("nchl", SIZES, rng.uniform(-1, 1, rules.shape), eta=0.0)
@@ -84,21 +92,24 @@ def run() -> list[Row]:
     single32 = pols[0].controller(np.float32)
     single32.reset()
     obs32 = obs.astype(np.float32)
-    t_single32 = median_time(lambda: single32.step(obs32))
     batch = wnchl.batch_controller(pols, np.float32)
     batch.reset()
     obs_b = np.tile(obs32, (p, 1))
-    t_batch = median_time(lambda: batch.step(obs_b), repeat=9) / p
+    # Interleaved rounds, ratio per round: a load change hits both sides alike.
+    ratios = []
+    for _ in range(9):
+        t_single32 = median_time(lambda: single32.step(obs32), repeat=3)
+        t_batch = median_time(lambda: batch.step(obs_b), repeat=3) / p
+        ratios.append(t_batch / t_single32)
+    r_batch = float(np.median(ratios))
 
     low, dense, naive = macs(SIZES, 2)
-    r_nchl, r_wn = t_nchl / t_plain, t_wn / t_plain
-    r_batch = t_batch / t_single32
     return [
         Row("models", "plain forward 28-256-128-8 (f64)", t_plain * 1e6, "us"),
         Row("models", "NcHL step / plain forward", r_nchl, "x", "<= 8", r_nchl <= 8),
         Row("models", "WNcHL Mw=2 step / plain forward", r_wn, "x", "<= 5", r_wn <= 5),
-        Row("models", "naive WNcHL rebuild / plain forward", t_naive / t_plain, "x"),
-        Row("models", "naive rebuild / low-rank WNcHL (time)", t_naive / t_wn, "x"),
+        Row("models", "naive WNcHL rebuild / plain forward", r_naive, "x"),
+        Row("models", "naive rebuild / low-rank WNcHL (time)", r_naive_wn, "x"),
         Row("models", "MACs/step low-rank WNcHL Mw=2 (structured)", low, ""),
         Row("models", "MACs/step low-rank WNcHL Mw=2 (numpy dense-8)", dense, ""),
         Row("models", "MACs/step naive rebuild Mw=2", naive, ""),

@@ -167,3 +167,28 @@ def test_bad_observation_shape_is_a_clear_error() -> None:
     ctrl = wnchl.make_policy("nchl", (3, 2), np.zeros((5, 5))).controller()
     with pytest.raises(wnchl.WnchlError, match=r"observation must have shape \(3,\)"):
         ctrl.step(np.zeros(4))
+
+
+@pytest.mark.parametrize("flush_every", [1, 3, 4])
+def test_deferred_nchl_updates_match_eager_single_controllers(flush_every: int) -> None:
+    # 130 x 130 > SMALL_LAYER weights: the middle layer takes the deferred (low-rank) path.
+    from wnchl.models import NcHL
+    from wnchl.models.nchl import SMALL_LAYER
+
+    sizes = (3, 130, 130, 2)
+    assert 130 * 130 > SMALL_LAYER
+    rng = np.random.default_rng(10)
+    n = Net(sizes).n_neurons
+    rules = np.stack([rng.uniform(-1, 1, (n, 5)) * [0.1, 1, 1, 1, 1] for _ in range(3)])
+    obs = rng.normal(size=(11, 3, 3))
+    batch = NcHL(sizes, rules, batched=True, flush_every=flush_every, w0="uniform", seed=2)
+    batch.reset()
+    out = np.stack([batch.step(o) for o in obs])
+    for k in range(3):
+        p = wnchl.make_policy("nchl", sizes, rules[k], w0="uniform", seed=2)
+        ctrl = p.controller()
+        single = drive(ctrl, obs[:, k])
+        assert np.max(np.abs(out[:, k] - single)) < 1e-10
+        # Reading the weights folds the pending updates: they equal the eager ones.
+        for wb, ws in zip(batch.weights, ctrl.weights, strict=True):
+            assert np.max(np.abs(wb[k] - ws)) < 1e-10

@@ -33,24 +33,30 @@ def check_input_activation(name: str) -> str:
 def role_coefficients(rules: np.ndarray, net: Net, l: int) -> tuple[np.ndarray, ...]:
     """Constant factors of ``2ΔW = U Vᵀ`` for weight layer l (1-based), batched.
 
-    ``rules`` is (P, N, 5). With p = pre activations and q = post activations
-    (MODELS.md): ``U = p ⊗ Kp + K0`` and ``V = q ⊗ Lq + L0``, where the columns are
-    ``U = [ηA∘p, A∘p, η, 1, ηC∘p, C∘p, ηD, D]`` and
-    ``V = [1, η, B∘q, ηB∘q, C∘q, ηC∘q, D, ηD]``.
-    Returns ``(Kp, K0, Lq, L0)`` of shapes (P, n_in, 8), (P, n_in, 8), (P, n_out, 8),
-    (P, n_out, 8).
+    ``rules`` is (P, N, 5). With p = pre activations and q = post activations,
+    ``U = p ⊗ Kp + K0`` and ``V = q ⊗ Lq + L0`` (MODELS.md), with the 8 columns
+    ordered so that the activation-dependent ones sit together:
+    ``U = [ηA∘p, A∘p, ηC∘p, C∘p, η, 1, ηD, D]`` and
+    ``V = [1, η, C∘q, ηC∘q, B∘q, ηB∘q, D, ηD]``
+    (η, A, C, D of the pre neurons in U; η, B, C, D of the post neurons in V).
+    So U's columns 0-3 and V's columns 2-5 change with the activations; the rest
+    are constants. Returns ``(Kp, K0, Lq, L0)``, shapes (P, n_in, 8) x 2, (P, n_out, 8) x 2.
     """
     pre = rules[:, net.layer_slice(l - 1)]
     post = rules[:, net.layer_slice(l)]
     e, a, c, d = pre[..., 0], pre[..., 1], pre[..., 3], pre[..., 4]
     z = np.zeros_like(e)
-    kp = np.stack([e * a, a, z, z, e * c, c, z, z], axis=-1)
-    k0 = np.stack([z, z, e, np.ones_like(e), z, z, e * d, d], axis=-1)
+    kp = np.stack([e * a, a, e * c, c, z, z, z, z], axis=-1)
+    k0 = np.stack([z, z, z, z, e, np.ones_like(e), e * d, d], axis=-1)
     e, b, c, d = post[..., 0], post[..., 2], post[..., 3], post[..., 4]
     z = np.zeros_like(e)
-    lq = np.stack([z, z, b, e * b, c, e * c, z, z], axis=-1)
+    lq = np.stack([z, z, c, e * c, b, e * b, z, z], axis=-1)
     l0 = np.stack([np.ones_like(e), e, z, z, z, z, d, e * d], axis=-1)
     return kp, k0, lq, l0
+
+
+U_VARYING = slice(0, 4)  # columns of U that scale with the pre activations
+V_VARYING = slice(2, 6)  # columns of V that scale with the post activations
 
 
 class PlasticBase:

@@ -5,7 +5,11 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import blas
 
-from wnchl.models.base import PlasticBase, role_coefficients, vecmat
+from wnchl.models.base import U_VARYING, V_VARYING, PlasticBase, role_coefficients, vecmat
+
+# Layers with at most this many weights are updated with numpy's batched matmul
+# (product into a buffer, then add); larger ones with one in-place gemm per controller.
+SMALL_LAYER = 16384
 
 
 def initial_weights(sizes: tuple[int, ...], w0: str, seed: int) -> list[np.ndarray]:
@@ -25,6 +29,14 @@ class NcHL(PlasticBase):
     one rank-8 product accumulated in place, ``W += ½ U Vᵀ``, by BLAS gemm with
     β = 1: no W-sized temporary, half the memory traffic of product-then-add.
     Each controller's W is stored Fortran-ordered so gemm can write into it.
+
+    Batched (P > 1), the weights of large layers no longer fit in cache and the
+    update is bound by memory traffic, so updates are deferred: the last F rank-8
+    factors are kept and the forward pass adds their low-rank contribution
+    ``½(x·U)Vᵀ`` (as WNcHL does); every F steps one rank-8F gemm folds them into W.
+    Same mathematics, rounding differs by ~1e-16 relative. ``flush_every`` sets F
+    (default 1 for a single controller, 4 for a batch). Reading ``weights`` folds
+    pending updates first.
     """
 
     model = "nchl"
@@ -39,6 +51,7 @@ class NcHL(PlasticBase):
         input_activation: str = "tanh",
         dtype: object = np.float64,
         batched: bool = False,
+        flush_every: int | None = None,
     ) -> None:
         super().__init__(
             sizes, rules, input_activation=input_activation, dtype=dtype, batched=batched
@@ -46,39 +59,91 @@ class NcHL(PlasticBase):
         self.w0 = w0
         self.seed = seed
         self._w0 = [w.astype(self.dtype) for w in initial_weights(self.net.sizes, w0, seed)]
-        # ½ is folded into the pre-side factors once, so the update is a single matmul.
-        self._coef = []
-        for l in range(1, self.net.n_layers + 1):
-            kp, k0, lq, l0 = role_coefficients(self.rules, self.net, l)
-            self._coef.append((0.5 * kp, 0.5 * k0, lq, l0))
         p = self.population
+        if flush_every is None:
+            flush_every = 1 if p == 1 else 4
+        self.flush_every = int(flush_every)
+        # Small layers are updated eagerly with one batched product (no gemm loop).
+        self._small = [w.size <= SMALL_LAYER for w in self._w0]
+        # Persistent ½Uᵀ and Vᵀ per layer, (P, 8·F, n) (F = 1 for small layers): the
+        # constant rows are written once, a step only rescales the activation-dependent
+        # rows of its block. ½ is folded into U so an update is a single gemm.
+        self._ut, self._vt, self._up, self._vq = [], [], [], []
+        for l in range(1, self.net.n_layers + 1):
+            kp, k0, lq, l0 = (np.ascontiguousarray(c.transpose(0, 2, 1))
+                              for c in role_coefficients(self.rules, self.net, l))
+            f = 1 if self._small[l - 1] else self.flush_every
+            self._ut.append(np.ascontiguousarray(np.tile(0.5 * k0, (1, f, 1))))
+            self._vt.append(np.ascontiguousarray(np.tile(l0, (1, f, 1))))
+            self._up.append(np.ascontiguousarray(0.5 * kp[:, U_VARYING]))
+            self._vq.append(np.ascontiguousarray(lq[:, V_VARYING]))
         # (P, n_in, n_out) views whose per-controller slices are Fortran-contiguous.
-        self.weights = [
+        self._w = [
             np.empty((p, w.shape[1], w.shape[0]), dtype=self.dtype).transpose(0, 2, 1)
             for w in self._w0
         ]
         self._gemm = blas.sgemm if self.dtype == np.float32 else blas.dgemm
+        self._dwt = [
+            np.empty((p, w.shape[1], w.shape[0]), dtype=self.dtype) if small else None
+            for w, small in zip(self._w0, self._small, strict=True)
+        ]
         self.reset()
 
+    @property
+    def weights(self) -> list[np.ndarray]:
+        """Current weights per layer ((n_in, n_out), or (P, n_in, n_out) batched)."""
+        self.flush()
+        return self._w if self.batched else [w[0] for w in self._w]
+
     def reset(self) -> None:
-        for w, w0 in zip(self.weights, self._w0, strict=True):
+        for w, w0 in zip(self._w, self._w0, strict=True):
             w[...] = w0
+        self._pending = 0  # deferred rank-8 updates held in the large layers' blocks
         self._acts, self._pre = [], []
+
+    def flush(self) -> None:
+        """Fold the deferred updates of the large layers into their weights."""
+        k = 8 * self._pending
+        if k == 0:
+            return
+        gemm = self._gemm
+        for l, w in enumerate(self._w):
+            if self._small[l]:
+                continue
+            ut, vt = self._ut[l][:, :k], self._vt[l][:, :k]
+            for i in range(self.population):
+                # W_i ← ½U Vᵀ + W_i. ut[i].T and vt[i].T are Fortran views: no copies.
+                gemm(1.0, ut[i].T, vt[i].T, beta=1.0, c=w[i], trans_b=True, overwrite_c=True)
+        self._pending = 0
 
     def _step(self, a0: np.ndarray) -> np.ndarray:
         acts = [a0]
         pres: list[np.ndarray | None] = [None]
-        for w in self.weights:
-            z = vecmat(acts[-1], w)
+        k = 8 * self._pending
+        for l, w in enumerate(self._w):
+            x = acts[-1]
+            z = vecmat(x, w)
+            if k and not self._small[l]:
+                s = np.matmul(self._ut[l][:, :k], x[:, :, None])  # (P, k, 1)
+                z += np.matmul(s.transpose(0, 2, 1), self._vt[l][:, :k])[:, 0, :]
             pres.append(z)
             acts.append(np.tanh(z))
-        gemm = self._gemm
-        for l, w in enumerate(self.weights):
-            kp, k0, lq, l0 = self._coef[l]
-            u = acts[l][:, :, None] * kp + k0  # (P, n_in, 8), C order = Fortran (8, n_in)
-            v = acts[l + 1][:, :, None] * lq + l0
-            for i in range(self.population):
-                # W_i ← (Uᵀ)ᵀ(Vᵀ) + W_i, all operands passed without copies.
-                gemm(1.0, u[i].T, v[i].T, beta=1.0, c=w[i], trans_a=True, overwrite_c=True)
+        b = self._pending
+        for l, w in enumerate(self._w):
+            blk = 0 if self._small[l] else b
+            ut = self._ut[l][:, 8 * blk : 8 * blk + 8]
+            vt = self._vt[l][:, 8 * blk : 8 * blk + 8]
+            np.multiply(acts[l][:, None, :], self._up[l], out=ut[:, U_VARYING])
+            np.multiply(acts[l + 1][:, None, :], self._vq[l], out=vt[:, V_VARYING])
+            if self._small[l]:
+                # Work on Wᵀ, whose storage is C-ordered, so the product and the add both
+                # run over contiguous memory: Wᵀ += V (½U)ᵀ.
+                dwt = self._dwt[l]
+                np.matmul(vt.transpose(0, 2, 1), ut, out=dwt)
+                wt = w.transpose(0, 2, 1)
+                wt += dwt
+        self._pending = b + 1
+        if self._pending == self.flush_every:
+            self.flush()
         self._acts, self._pre = acts, pres
         return acts[-1]

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from wnchl.errors import WnchlError
-from wnchl.models.base import PlasticBase, role_coefficients
+from wnchl.models.base import U_VARYING, V_VARYING, PlasticBase, role_coefficients
 
 
 class WNcHL(PlasticBase):
@@ -41,14 +41,18 @@ class WNcHL(PlasticBase):
             raise WnchlError(f"WNcHL needs a window M_w >= 1, got {mw!r}")
         self.mw = int(mw)
         p = self.population
-        self._coef = []
+        # Per layer: the activation-dependent factors (P, 4, n) and the constant rows.
+        self._up, self._uc, self._vq, self._vc = [], [], [], []
         # Slot k owns rows 8k..8k+7 of both caches, so filling a slot is a contiguous write.
         self._ut: list[np.ndarray] = []  # per layer (P, 8·M_w, n_in): ½Uᵀ of every slot
         self._vt: list[np.ndarray] = []  # per layer (P, 8·M_w, n_out): Vᵀ of every slot
         for l in range(1, self.net.n_layers + 1):
-            kp, k0, lq, l0 = role_coefficients(self.rules, self.net, l)
-            self._coef.append(tuple(np.ascontiguousarray(c.transpose(0, 2, 1))
-                                    for c in (0.5 * kp, 0.5 * k0, lq, l0)))
+            kp, k0, lq, l0 = (np.ascontiguousarray(c.transpose(0, 2, 1))
+                              for c in role_coefficients(self.rules, self.net, l))
+            self._up.append(0.5 * kp[:, U_VARYING])
+            self._uc.append(0.5 * k0)
+            self._vq.append(np.ascontiguousarray(lq[:, V_VARYING]))
+            self._vc.append(l0)
             n_in, n_out = self.net.sizes[l - 1], self.net.sizes[l]
             self._ut.append(np.zeros((p, 8 * self.mw, n_in), dtype=self.dtype))
             self._vt.append(np.zeros((p, 8 * self.mw, n_out), dtype=self.dtype))
@@ -75,11 +79,13 @@ class WNcHL(PlasticBase):
             acts.append(np.tanh(z))
         # aᵗ enters the window: overwrite the oldest slot and its U/V blocks.
         k = self.head
-        rows = slice(8 * k, 8 * k + 8)
         for l, (ut, vt) in enumerate(zip(self._ut, self._vt, strict=True)):
-            kpt, k0t, lqt, l0t = self._coef[l]
-            np.add(acts[l][:, None, :] * kpt, k0t, out=ut[:, rows, :])
-            np.add(acts[l + 1][:, None, :] * lqt, l0t, out=vt[:, rows, :])
+            ub, vb = ut[:, 8 * k : 8 * k + 8], vt[:, 8 * k : 8 * k + 8]
+            if self.filled < self.mw:  # first use of this slot: its constant rows
+                ub[...] = self._uc[l]
+                vb[...] = self._vc[l]
+            np.multiply(acts[l][:, None, :], self._up[l], out=ub[:, U_VARYING])
+            np.multiply(acts[l + 1][:, None, :], self._vq[l], out=vb[:, V_VARYING])
         np.concatenate(acts, axis=1, out=self.window[:, k])
         self.head = (k + 1) % self.mw
         self.filled = min(self.filled + 1, self.mw)
