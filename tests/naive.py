@@ -15,8 +15,12 @@ def _phi(x: float, input_activation: str) -> float:
     return math.tanh(x) if input_activation == "tanh" else x
 
 
-def _forward(sizes, weights, obs, input_activation):
-    acts = [[_phi(float(v), input_activation) for v in obs]]
+def _ident(x: float) -> float:
+    return x
+
+
+def _forward(sizes, weights, obs, input_activation, q=_ident):
+    acts = [[q(_phi(float(v), input_activation)) for v in obs]]
     for l in range(1, len(sizes)):
         w = weights[l - 1]
         layer = []
@@ -24,7 +28,7 @@ def _forward(sizes, weights, obs, input_activation):
             s = 0.0
             for i in range(sizes[l - 1]):
                 s += acts[-1][i] * w[i][j]
-            layer.append(math.tanh(s))
+            layer.append(q(math.tanh(s)))
         acts.append(layer)
     return acts
 
@@ -64,9 +68,9 @@ class NaiveNcHL:
 class NaiveWNcHL:
     """Rebuilds every weight from the window at every step, by explicit loops."""
 
-    def __init__(self, sizes, rules, mw, input_activation="tanh"):
+    def __init__(self, sizes, rules, mw, input_activation="tanh", q=_ident):
         self.sizes, self.rules = list(sizes), np.asarray(rules).tolist()
-        self.mw, self.phi = mw, input_activation
+        self.mw, self.phi, self.q = mw, input_activation, q
 
     def reset(self):
         self.history = []  # list of past activation lists, newest last
@@ -82,7 +86,7 @@ class NaiveWNcHL:
                     row.append(sum(_nchl_delta(self.sizes, self.rules, a, l, i, j) for a in window))
                 layer.append(row)
             w.append(layer)
-        acts = _forward(self.sizes, w, obs, self.phi)
+        acts = _forward(self.sizes, w, obs, self.phi, self.q)
         self.history.append(acts)
         return np.array(acts[-1])
 

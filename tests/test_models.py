@@ -192,3 +192,34 @@ def test_deferred_nchl_updates_match_eager_single_controllers(flush_every: int) 
         # Reading the weights folds the pending updates: they equal the eager ones.
         for wb, ws in zip(batch.weights, ctrl.weights, strict=True):
             assert np.max(np.abs(wb[k] - ws)) < 1e-10
+
+
+def test_quantize_rounds_half_up_and_saturates() -> None:
+    from wnchl.models.base import quantize
+
+    x = np.array([1.0, -1.0, 0.5 / 128, -0.5 / 128, 0.3, 127.4 / 128])
+    q = quantize(x, "int8")
+    np.testing.assert_array_equal(q * 128, [127, -128, 1, 0, 38, 127])
+    assert quantize(x, "float") is x
+
+
+@pytest.mark.parametrize("activation_dtype,scale", [("int8", 128.0), ("int16", 32768.0)])
+def test_quantised_wnchl_matches_naive_quantised_loops(activation_dtype: str, scale: float) -> None:
+    def q(v: float) -> float:
+        return min(max(np.floor(v * scale + 0.5), -scale), scale - 1) / scale
+
+    rng = np.random.default_rng(11)
+    sizes = (4, 6, 3)
+    rules = rng.uniform(-1, 1, (Net(sizes).n_neurons, 5))
+    obs = rng.normal(size=(60, 4))
+    ctrl = wnchl.make_policy("wnchl", sizes, rules, mw=2).controller(
+        activation_dtype=activation_dtype)
+    fast = drive(ctrl, obs)
+    slow = drive(NaiveWNcHL(sizes, rules, 2, q=q), obs)
+    # Both round the same float64 values; a tie can flip only on a 1e-16 difference.
+    assert np.max(np.abs(fast - slow)) < 1e-9
+    assert np.all(fast * scale == np.round(fast * scale))  # on the fixed-point grid
+    for a in ctrl.activations:
+        assert np.all(a * scale == np.round(a * scale))
+    plain = drive(wnchl.make_policy("wnchl", sizes, rules, mw=2).controller(), obs)
+    assert 0 < np.max(np.abs(fast - plain)) < 50 / scale

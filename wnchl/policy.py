@@ -46,9 +46,16 @@ class Policy:
     def net(self) -> Net:
         return Net(self.sizes)
 
-    def controller(self, dtype: object = np.float64) -> HL | NcHL | WNcHL:
-        """A fresh single controller: ``ctrl.reset(); action = ctrl.step(obs)``."""
-        return _build(self.model, self, self.rules, dtype=dtype, batched=False)
+    def controller(
+        self, dtype: object = np.float64, *, activation_dtype: str = "float"
+    ) -> HL | NcHL | WNcHL:
+        """A fresh single controller: ``ctrl.reset(); action = ctrl.step(obs)``.
+
+        ``activation_dtype`` = "int16" / "int8" rounds every stored activation to
+        Q15 / Q7, as the microcontroller exports with those options do.
+        """
+        return _build(self.model, self, self.rules, dtype=dtype, batched=False,
+                      activation_dtype=activation_dtype)
 
     def genome(self) -> np.ndarray:
         """The effective parameters, in the genome order of :mod:`wnchl.nets`."""
@@ -106,13 +113,14 @@ class Policy:
         return path
 
 
-def _build(model: str, p: Policy, rules: np.ndarray, *, dtype: object, batched: bool):
+def _build(model: str, p: Policy, rules: np.ndarray, *, dtype: object, batched: bool,
+           activation_dtype: str = "float"):
     if model == "wnchl":
         return WNcHL(p.sizes, rules, mw=p.mw, input_activation=p.input_activation,
-                     dtype=dtype, batched=batched)
+                     dtype=dtype, batched=batched, activation_dtype=activation_dtype)
     cls = NcHL if model == "nchl" else HL
     return cls(p.sizes, rules, w0=p.w0, seed=p.seed, input_activation=p.input_activation,
-               dtype=dtype, batched=batched)
+               dtype=dtype, batched=batched, activation_dtype=activation_dtype)
 
 
 def make_policy(
@@ -187,7 +195,9 @@ def policy_from_genome(
                        w0=w0, seed=seed, task=task)
 
 
-def batch_controller(policies: list[Policy], dtype: object = np.float64) -> HL | NcHL | WNcHL:
+def batch_controller(
+    policies: list[Policy], dtype: object = np.float64, *, activation_dtype: str = "float"
+) -> HL | NcHL | WNcHL:
     """One population-batched controller for P policies of the same kind and shape.
 
     ``step`` takes a (P, n_0) batch and returns (P, n_L); row i equals policy i's
@@ -202,7 +212,8 @@ def batch_controller(policies: list[Policy], dtype: object = np.float64) -> HL |
         ):
             raise WnchlError("batched policies must share model, sizes, mw, input activation, w0")
     rules = np.stack([p.rules for p in policies])
-    return _build(first.model, first, rules, dtype=dtype, batched=True)
+    return _build(first.model, first, rules, dtype=dtype, batched=True,
+                  activation_dtype=activation_dtype)
 
 
 def load_policy(path: str | os.PathLike) -> Policy:

@@ -14,6 +14,30 @@ from wnchl.nets import Net
 
 INPUT_ACTIVATIONS = ("tanh", "identity")
 
+# Stored-activation formats for small chips: values kept as Q7 / Q15 fixed point.
+# Scale S: q = clip(floor(x·S + 0.5), -S, S - 1), value = q / S. Both steps are exact in
+# binary floating point, so the C runtime reproduces them bit for bit.
+ACTIVATION_SCALES = {"float": None, "int16": 2.0**15, "int8": 2.0**7}
+
+
+def check_activation_dtype(name: str) -> str:
+    if name not in ACTIVATION_SCALES:
+        raise WnchlError(
+            f"unknown activation dtype {name!r} (expected one of {', '.join(ACTIVATION_SCALES)})"
+        )
+    return name
+
+
+def quantize(x: np.ndarray, activation_dtype: str) -> np.ndarray:
+    """Round activations to the stored format (a no-op for "float"), in x's dtype."""
+    scale = ACTIVATION_SCALES[activation_dtype]
+    if scale is None:
+        return x
+    q = np.floor(x * x.dtype.type(scale) + x.dtype.type(0.5))
+    np.clip(q, -scale, scale - 1, out=q)
+    q *= x.dtype.type(1.0 / scale)
+    return q
+
 
 def check_dtype(dtype: object) -> np.dtype:
     dt = np.dtype(dtype)  # type: ignore[call-overload]
@@ -72,8 +96,10 @@ class PlasticBase:
         input_activation: str = "tanh",
         dtype: object = np.float64,
         batched: bool = False,
+        activation_dtype: str = "float",
     ) -> None:
         self.net = Net(tuple(sizes))
+        self.activation_dtype = check_activation_dtype(activation_dtype)
         self.dtype = check_dtype(dtype)
         self.input_activation = check_input_activation(input_activation)
         rules = np.asarray(rules, dtype=np.float64)
@@ -105,6 +131,7 @@ class PlasticBase:
         if x.shape != want:
             raise WnchlError(f"observation must have shape {want}, got {x.shape}")
         a0 = np.tanh(x) if self.input_activation == "tanh" else x.copy()
+        a0 = quantize(a0, self.activation_dtype)
         out = self._step(a0.reshape(self.population, self.n_in))
         return out if self.batched else out[0]
 
@@ -121,6 +148,10 @@ class PlasticBase:
         return [None if p is None else p[0] for p in self._pre]
 
     # --- for subclasses ----------------------------------------------------------
+    def _act(self, z: np.ndarray) -> np.ndarray:
+        """tanh, then rounding to the stored-activation format."""
+        return quantize(np.tanh(z), self.activation_dtype)
+
     def _step(self, a0: np.ndarray) -> np.ndarray:
         raise NotImplementedError
 

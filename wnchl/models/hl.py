@@ -27,9 +27,11 @@ class HL(PlasticBase):
         input_activation: str = "tanh",
         dtype: object = np.float64,
         batched: bool = False,
+        activation_dtype: str = "float",
     ) -> None:
         super().__init__(
-            sizes, rules, input_activation=input_activation, dtype=dtype, batched=batched
+            sizes, rules, input_activation=input_activation, dtype=dtype, batched=batched,
+            activation_dtype=activation_dtype,
         )
         self.w0 = w0
         self.seed = seed
@@ -56,7 +58,7 @@ class HL(PlasticBase):
         for w in self.weights:
             z = vecmat(acts[-1], w)
             pres.append(z)
-            acts.append(np.tanh(z))
+            acts.append(self._act(z))
         for l, w in enumerate(self.weights):
             ea, eb, ec, ed = self._coef[l]
             p = acts[l][:, :, None]

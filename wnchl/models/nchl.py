@@ -51,10 +51,12 @@ class NcHL(PlasticBase):
         input_activation: str = "tanh",
         dtype: object = np.float64,
         batched: bool = False,
+        activation_dtype: str = "float",
         flush_every: int | None = None,
     ) -> None:
         super().__init__(
-            sizes, rules, input_activation=input_activation, dtype=dtype, batched=batched
+            sizes, rules, input_activation=input_activation, dtype=dtype, batched=batched,
+            activation_dtype=activation_dtype,
         )
         self.w0 = w0
         self.seed = seed
@@ -127,7 +129,7 @@ class NcHL(PlasticBase):
                 s = np.matmul(self._ut[l][:, :k], x[:, :, None])  # (P, k, 1)
                 z += np.matmul(s.transpose(0, 2, 1), self._vt[l][:, :k])[:, 0, :]
             pres.append(z)
-            acts.append(np.tanh(z))
+            acts.append(self._act(z))
         b = self._pending
         for l, w in enumerate(self._w):
             blk = 0 if self._small[l] else b

@@ -33,9 +33,11 @@ class WNcHL(PlasticBase):
         input_activation: str = "tanh",
         dtype: object = np.float64,
         batched: bool = False,
+        activation_dtype: str = "float",
     ) -> None:
         super().__init__(
-            sizes, rules, input_activation=input_activation, dtype=dtype, batched=batched
+            sizes, rules, input_activation=input_activation, dtype=dtype, batched=batched,
+            activation_dtype=activation_dtype,
         )
         if int(mw) != mw or mw < 1:
             raise WnchlError(f"WNcHL needs a window M_w >= 1, got {mw!r}")
@@ -76,7 +78,7 @@ class WNcHL(PlasticBase):
             s = np.matmul(ut, acts[-1][:, :, None])  # (P, 8·M_w, 1): x·U_k for every slot
             z = np.matmul(s.transpose(0, 2, 1), vt)[:, 0, :]
             pres.append(z)
-            acts.append(np.tanh(z))
+            acts.append(self._act(z))
         # aᵗ enters the window: overwrite the oldest slot and its U/V blocks.
         k = self.head
         for l, (ut, vt) in enumerate(zip(self._ut, self._vt, strict=True)):
