@@ -120,6 +120,7 @@ class PlasticBase:
         self.n_out = self.net.sizes[-1]
         self._acts: list[np.ndarray] = []
         self._pre: list[np.ndarray | None] = []
+        self._flat = False  # whether _acts / _pre hold 1-D vectors (single fast path)
 
     # --- public interface --------------------------------------------------------
     def reset(self) -> None:
@@ -132,18 +133,25 @@ class PlasticBase:
             raise WnchlError(f"observation must have shape {want}, got {x.shape}")
         a0 = np.tanh(x) if self.input_activation == "tanh" else x.copy()
         a0 = quantize(a0, self.activation_dtype)
+        if not self.batched and self._has_single_path():
+            # P = 1 fast path on 1-D vectors: same arithmetic, fewer numpy calls.
+            self._flat = True
+            return self._step1(a0)
+        self._flat = False
         out = self._step(a0.reshape(self.population, self.n_in))
         return out if self.batched else out[0]
 
     @property
     def activations(self) -> list[np.ndarray]:
         """Post-activations of every layer at the last step (layer 0 = φ(obs))."""
-        return self._acts if self.batched else [a[0] for a in self._acts]
+        if self.batched or self._flat:
+            return self._acts
+        return [a[0] for a in self._acts]
 
     @property
     def preactivations(self) -> list[np.ndarray | None]:
         """Pre-activations of every non-input layer at the last step (None for layer 0)."""
-        if self.batched:
+        if self.batched or self._flat:
             return self._pre
         return [None if p is None else p[0] for p in self._pre]
 
@@ -153,6 +161,12 @@ class PlasticBase:
         return quantize(np.tanh(z), self.activation_dtype)
 
     def _step(self, a0: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def _has_single_path(self) -> bool:
+        return False
+
+    def _step1(self, a0: np.ndarray) -> np.ndarray:
         raise NotImplementedError
 
 

@@ -91,6 +91,26 @@ class NcHL(PlasticBase):
         ]
         self.reset()
 
+    def _has_single_path(self) -> bool:
+        return self.flush_every == 1
+
+    def _step1(self, a0: np.ndarray) -> np.ndarray:
+        acts = [a0]
+        pres: list[np.ndarray | None] = [None]
+        ws = [w[0] for w in self._w]  # Fortran-ordered (n_in, n_out)
+        for w in ws:
+            z = acts[-1] @ w
+            pres.append(z)
+            acts.append(self._act(z))
+        gemm = self._gemm
+        for l, w in enumerate(ws):
+            ut, vt = self._ut[l][0, :8], self._vt[l][0, :8]
+            np.multiply(acts[l], self._up[l][0], out=ut[U_VARYING])
+            np.multiply(acts[l + 1], self._vq[l][0], out=vt[V_VARYING])
+            gemm(1.0, ut.T, vt.T, beta=1.0, c=w, trans_b=True, overwrite_c=True)
+        self._acts, self._pre = acts, pres
+        return acts[-1]
+
     @property
     def weights(self) -> list[np.ndarray]:
         """Current weights per layer ((n_in, n_out), or (P, n_in, n_out) batched)."""

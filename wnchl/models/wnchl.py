@@ -60,6 +60,12 @@ class WNcHL(PlasticBase):
             self._vt.append(np.zeros((p, 8 * self.mw, n_out), dtype=self.dtype))
         # The window itself: window[:, slot] = all N activations of one past step.
         self.window = np.zeros((p, self.mw, self.net.n_neurons), dtype=self.dtype)
+        # 2-D views of controller 0, for the single-controller fast path.
+        self._one = [
+            (self._ut[l][0], self._vt[l][0], self._up[l][0], self._vq[l][0],
+             self._uc[l][0], self._vc[l][0])
+            for l in range(self.net.n_layers)
+        ]
         self.reset()
 
     def reset(self) -> None:
@@ -70,6 +76,30 @@ class WNcHL(PlasticBase):
         self.filled = 0  # K = min(t, M_w): only steps that happened count
         self.head = 0  # next slot to overwrite (the sum over slots is order-free)
         self._acts, self._pre = [], []
+
+    def _has_single_path(self) -> bool:
+        return True
+
+    def _step1(self, a0: np.ndarray) -> np.ndarray:
+        acts = [a0]
+        pres: list[np.ndarray | None] = [None]
+        for ut, vt, *_ in self._one:
+            z = (ut @ acts[-1]) @ vt
+            pres.append(z)
+            acts.append(self._act(z))
+        r = 8 * self.head
+        first_use = self.filled < self.mw
+        for l, (ut, vt, up, vq, uc, vc) in enumerate(self._one):
+            if first_use:
+                ut[r : r + 8] = uc
+                vt[r : r + 8] = vc
+            np.multiply(acts[l], up, out=ut[r : r + 4])
+            np.multiply(acts[l + 1], vq, out=vt[r + 2 : r + 6])
+        np.concatenate(acts, out=self.window[0, self.head])
+        self.head = (self.head + 1) % self.mw
+        self.filled = min(self.filled + 1, self.mw)
+        self._acts, self._pre = acts, pres
+        return acts[-1]
 
     def _step(self, a0: np.ndarray) -> np.ndarray:
         acts = [a0]
