@@ -1,0 +1,71 @@
+"""``wnchl render``: a GIF of a policy at work, drawn headless.
+
+The task (from ``--task`` or the policy file's own ``task`` field) picks the
+renderer: ``ant*`` tasks use pybullet's software renderer
+(:func:`wnchl.tasks.ant.render_policy`), ``vsr*`` tasks the VSR drawing code
+(:func:`wnchl.tasks.vsr.render.render_policy`). Both are imported only when used.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+from pathlib import Path
+
+from wnchl.errors import WnchlError
+
+# Task-name prefix -> module exposing render_policy(policy, task, out, *, seconds, seed).
+RENDERERS = {
+    "ant": "wnchl.tasks.ant",
+    "vsr": "wnchl.tasks.vsr.render",
+}
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "render",
+        help="draw a policy's episode to a GIF (headless)",
+        description="Run POLICY on its task and write an animated GIF, without a display.",
+    )
+    p.add_argument("policy", help="policy file (written by wnchl train / Policy.save)")
+    p.add_argument("--out", required=True, help="output GIF path, e.g. ant.gif")
+    p.add_argument("--task", help="task name (default: the task recorded in the policy file)")
+    p.add_argument("--seconds", type=float, default=5.0,
+                   help="simulated seconds to draw (default 5)")
+    p.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
+    p.set_defaults(func=run)
+
+
+def renderer_for(task_name: str) -> str:
+    """The module that draws ``task_name``; WnchlError when no renderer exists."""
+    for prefix, module in RENDERERS.items():
+        if task_name.startswith(prefix):
+            return module
+    known = ", ".join(f"{p}*" for p in RENDERERS)
+    raise WnchlError(f"render: no renderer for task {task_name!r} (renderable: {known})")
+
+
+def run(args: argparse.Namespace) -> int:
+    import wnchl
+
+    out = Path(args.out)
+    if out.suffix.lower() != ".gif":
+        raise WnchlError(f"render: --out must be a .gif file, got {args.out!r}")
+    if not out.parent.exists():
+        raise WnchlError(f"render: directory {str(out.parent)!r} does not exist")
+    if not args.seconds > 0:
+        raise WnchlError(f"render: --seconds must be positive, got {args.seconds}")
+    policy = wnchl.load_policy(args.policy)
+    task_name = args.task or getattr(policy, "task", None)
+    if not task_name:
+        raise WnchlError("render: the policy file names no task; pass --task")
+    module = importlib.import_module(renderer_for(task_name))
+    task = wnchl.make_task(task_name)
+    if tuple(policy.sizes) != tuple(task.sizes):
+        raise WnchlError(
+            f"render: policy sizes {'-'.join(map(str, policy.sizes))} do not fit task "
+            f"{task_name} ({'-'.join(map(str, task.sizes))})"
+        )
+    frames = module.render_policy(policy, task, out, seconds=args.seconds, seed=args.seed)
+    print(f"wrote {out} ({frames} frames)" if isinstance(frames, int) else f"wrote {out}")
+    return 0
