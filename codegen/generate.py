@@ -1,0 +1,260 @@
+"""Render a plastic controller as C99: ``NAME.h`` (sizes, state struct, API) and ``NAME.c``.
+
+What the generated code guarantees (checked by the tests):
+
+- sizes are compile-time constants; the rule table is ``static const`` (flash on a
+  microcontroller); all mutable state lives in one fixed-size ``NAME_state_t``;
+- no malloc, no recursion, no VLA; the only stack array is WNcHL's ``4·M_w + 4``
+  pre-neuron sums;
+- WNcHL (``variant="lowrank"``) computes with the low-rank identity of MODELS.md, so no
+  ``n_in × n_out`` array exists anywhere; ``variant="naive"`` rebuilds every weight
+  on the fly from the window (for the benchmark and as a cross-check only);
+- rules are stored without ineffective entries: η once when every neuron shares it,
+  A only for pre-synaptic neurons (layers 0..L-1), B only for post-synaptic neurons
+  (layers 1..L). HL stores η folded into A..D (4W values): only the products matter.
+
+Output is a pure function of the :class:`CModel`: no dates, so equal models give
+byte-equal files (the bridge caches compiled libraries by content hash).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from importlib import resources
+
+import jinja2
+import numpy as np
+from wnchl.c_runtime import read as read_runtime
+
+MODELS = ("hl", "nchl", "wnchl")
+DTYPES = ("float32", "float64")
+VARIANTS = ("lowrank", "naive")
+
+
+@dataclass(frozen=True)
+class CModel:
+    """Everything the templates need, as plain data.
+
+    Attributes:
+        name: C identifier used as prefix (``NAME_step``) and file name.
+        model: ``"hl"``, ``"nchl"`` or ``"wnchl"``.
+        sizes: layer sizes ``(n_0, ..., n_L)``.
+        rules: ``(N, 5)`` (NcHL / WNcHL) or ``(W, 5)`` (HL) table ``[η, A, B, C, D]``.
+        dtype: ``"float32"`` or ``"float64"`` (the C ``real_t``).
+        mw: window length (WNcHL only).
+        input_activation: ``"tanh"`` or ``"identity"``.
+        w0: initial weights per layer, ``(n_{l-1}, n_l)`` each, or None for zeros
+            (HL / NcHL only).
+        variant: WNcHL step algorithm, ``"lowrank"`` (the export) or ``"naive"``.
+        source: one line saying where the model came from (goes in the banner).
+    """
+
+    name: str
+    model: str
+    sizes: tuple[int, ...]
+    rules: np.ndarray
+    dtype: str = "float32"
+    mw: int | None = None
+    input_activation: str = "tanh"
+    w0: list[np.ndarray] | None = None
+    variant: str = "lowrank"
+    source: str = ""
+    version: str = field(default="")
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Sizes derived from a CModel: what is stored where, in values."""
+
+    n_neurons: int
+    n_synapses: int
+    rule_values: int  # values in static const tables (flash)
+    state_values: int  # real_t values in the state struct
+    state_uints: int  # unsigned ints in the state struct (ring head, filled count)
+    window_values: int  # WNcHL: M_w·N (part of state_values)
+    scratch_values: int  # this step's activations, N (part of state_values)
+    weight_values: int  # HL / NcHL: W (part of state_values)
+    stack_values: int  # real_t locals in the step function (WNcHL's sums)
+    eta_uniform: bool
+
+    def state_bytes(self, bytes_per_value: int, uint_bytes: int = 4) -> int:
+        """sizeof(NAME_state_t) on a target without padding surprises (LP64, ILP32)."""
+        raw = self.state_values * bytes_per_value + self.state_uints * uint_bytes
+        align = max(bytes_per_value, uint_bytes if self.state_uints else 1)
+        return -(-raw // align) * align
+
+
+@dataclass(frozen=True)
+class CSources:
+    """Rendered files, name -> text (``NAME.h``, ``NAME.c``, runtime headers)."""
+
+    name: str
+    files: dict[str, str]
+    layout: Layout
+
+    @property
+    def header(self) -> str:
+        return self.files[f"{self.name}.h"]
+
+    @property
+    def source(self) -> str:
+        return self.files[f"{self.name}.c"]
+
+
+def _load_template(name: str) -> str:
+    return resources.files("wnchl.codegen").joinpath("templates", name).read_text("utf-8")
+
+
+_ENV = jinja2.Environment(
+    loader=jinja2.FunctionLoader(_load_template),
+    undefined=jinja2.StrictUndefined,
+    trim_blocks=True,
+    lstrip_blocks=True,
+    keep_trailing_newline=True,
+    autoescape=False,
+)
+
+
+def _fmt(x: float, dtype: str) -> str:
+    """Shortest literal that round-trips in the target precision."""
+    if dtype == "float32":
+        return f"{np.float32(x)!s}f"
+    return repr(float(x))
+
+
+def _carray(values: np.ndarray, dtype: str, per_line: int = 6) -> str:
+    vals = [_fmt(v, dtype) for v in np.asarray(values, dtype=np.float64).ravel()]
+    lines = [", ".join(vals[i : i + per_line]) for i in range(0, len(vals), per_line)]
+    return ",\n    ".join(lines)
+
+
+def layout(m: CModel) -> Layout:
+    sizes = tuple(int(s) for s in m.sizes)
+    n = sum(sizes)
+    w = sum(a * b for a, b in zip(sizes[:-1], sizes[1:], strict=True))
+    eta_uniform = bool(np.all(m.rules[:, 0] == m.rules[0, 0]))
+    if m.model == "hl":
+        rule_values = 4 * w
+    else:
+        rule_values = (1 if eta_uniform else n) + (n - sizes[-1]) + (n - sizes[0]) + 2 * n
+    if m.w0 is not None:
+        rule_values += w  # W⁰ is a constant table too
+    if m.model == "wnchl":
+        mw = int(m.mw or 0)
+        return Layout(n, w, rule_values, mw * n + n, 2, mw * n, n, 0, 4 * mw + 4, eta_uniform)
+    return Layout(n, w, rule_values, w + n, 0, 0, n, w, 0, eta_uniform)
+
+
+def _context(m: CModel) -> dict:
+    sizes = tuple(int(s) for s in m.sizes)
+    lay = layout(m)
+    n_off = [0]
+    for s in sizes:
+        n_off.append(n_off[-1] + s)
+    w_off = [0]
+    for a, b in zip(sizes[:-1], sizes[1:], strict=True):
+        w_off.append(w_off[-1] + a * b)
+    layers = [
+        dict(
+            l=l,
+            n_in=sizes[l - 1],
+            n_out=sizes[l],
+            pre=n_off[l - 1],
+            post=n_off[l],
+            w_off=w_off[l - 1],
+        )
+        for l in range(1, len(sizes))
+    ]
+    rules = np.asarray(m.rules, dtype=np.float64)
+    arrays: list[dict] = []
+
+    def add(cname: str, values: np.ndarray, comment: str) -> None:
+        arrays.append(
+            dict(cname=cname, length=int(np.size(values)), body=_carray(values, m.dtype),
+                 comment=comment)
+        )
+
+    if m.model == "hl":
+        eta = rules[:, 0]
+        for k, col in enumerate("ABCD", start=1):
+            add(f"{m.name}_e{col}", eta * rules[:, k],
+                f"η·{col} per synapse (layer, pre i, post j order)")
+    else:
+        if not lay.eta_uniform:
+            add(f"{m.name}_eta", rules[:, 0], "η per neuron")
+        add(f"{m.name}_A", rules[: lay.n_neurons - sizes[-1], 1],
+            "A per pre-synaptic neuron (layers 0..L-1)")
+        add(f"{m.name}_B", rules[sizes[0]:, 2],
+            "B per post-synaptic neuron (layers 1..L), index g - N_IN")
+        add(f"{m.name}_C", rules[:, 3], "C per neuron")
+        add(f"{m.name}_D", rules[:, 4], "D per neuron")
+    if m.w0 is not None:
+        add(f"{m.name}_w0", np.concatenate([np.ravel(w) for w in m.w0]),
+            "initial weights W⁰ (layer, pre i, post j order)")
+    is32 = m.dtype == "float32"
+    return dict(
+        name=m.name,
+        N=m.name.upper(),
+        model=m.model,
+        variant=m.variant,
+        dtype=m.dtype,
+        real="float" if is32 else "double",
+        sfx="f" if is32 else "",
+        fx="f32" if is32 else "f64",
+        sizes=sizes,
+        sizes_str="-".join(str(s) for s in sizes),
+        n_in=sizes[0],
+        n_out=sizes[-1],
+        n_layers=len(sizes) - 1,
+        n_neurons=lay.n_neurons,
+        n_synapses=lay.n_synapses,
+        out_off=n_off[-2],
+        mw=int(m.mw or 0),
+        phi=m.input_activation,
+        layers=layers,
+        arrays=arrays,
+        eta_uniform=lay.eta_uniform,
+        eta_const=_fmt(rules[0, 0], m.dtype),
+        has_w0=m.w0 is not None,
+        layout=lay,
+        source=m.source,
+        version=m.version,
+    )
+
+
+def check(m: CModel) -> None:
+    """Programming-level checks (user-facing validation is in :mod:`wnchl.export`)."""
+    if m.model not in MODELS:
+        raise ValueError(f"unknown model {m.model!r}")
+    if m.dtype not in DTYPES:
+        raise ValueError(f"unknown dtype {m.dtype!r}")
+    if m.variant not in VARIANTS or (m.variant == "naive" and m.model != "wnchl"):
+        raise ValueError(f"variant {m.variant!r} not available for {m.model}")
+    if m.model == "wnchl" and (m.mw is None or m.mw < 1):
+        raise ValueError("wnchl needs mw >= 1")
+    if m.model == "wnchl" and m.w0 is not None:
+        raise ValueError("wnchl has no initial weights")
+    if m.input_activation not in ("tanh", "identity"):
+        raise ValueError(f"unknown input activation {m.input_activation!r}")
+
+
+def generate(m: CModel) -> CSources:
+    """Render ``NAME.h``, ``NAME.c`` and the runtime header they include."""
+    check(m)
+    ctx = _context(m)
+    files = {
+        f"{m.name}.h": _ENV.get_template("controller.h.j2").render(ctx),
+        f"{m.name}.c": _ENV.get_template("controller.c.j2").render(ctx),
+        "wnchl_math.h": read_runtime("wnchl_math.h"),
+    }
+    return CSources(name=m.name, files=files, layout=ctx["layout"])
+
+
+def render_bridge(m: CModel) -> str:
+    """Host-only extras for the cffi bridge: sizeof(state) and a pointer to activations."""
+    return _ENV.get_template("bridge.c.j2").render(_context(m))
+
+
+def render_driver(m: CModel) -> str:
+    """A stand-alone test program: reads T observations on stdin, writes actions on stdout."""
+    return _ENV.get_template("driver.c.j2").render(_context(m))

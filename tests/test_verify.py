@@ -1,0 +1,138 @@
+"""The cffi bridge driving simulators, and `wnchl verify` (lockstep + closed loop)."""
+
+from __future__ import annotations
+
+import shutil
+
+import numpy as np
+import pytest
+
+import wnchl
+import wnchl.verify as wv
+from wnchl.tasks.base import Task, register_task, task_names
+from wnchl.tasks.runner import rollout
+from wnchl.verify import c_controller, verify
+
+pytestmark = pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None,
+                                reason="needs a host C compiler (gcc)")
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _cache(tmp_path_factory):
+    mp = pytest.MonkeyPatch()
+    mp.setenv("WNCHL_CACHE_DIR", str(tmp_path_factory.getbasetemp() / "wnchl-cache"))
+    yield
+    mp.undo()
+
+
+class ToyEnv:
+    """A smooth, contracting system: closed-loop runs are not chaotic, so C must match."""
+
+    observation_size = 4
+    action_size = 2
+
+    def __init__(self) -> None:
+        self.m = np.array([[0.5, -0.3, 0.2, 0.1], [0.1, 0.4, -0.5, 0.3]])
+
+    def reset(self, *, seed=None, options=None):
+        self.x = np.random.default_rng(seed).normal(size=4)
+        self.t = 0
+        return self.x.copy(), {}
+
+    def step(self, action):
+        self.x = 0.8 * self.x + np.tanh(np.asarray(action) @ self.m)
+        self.t += 1
+        return self.x.copy(), -float(self.x @ self.x), False, self.t >= 60, {}
+
+    def close(self):
+        pass
+
+
+register_task("toy-verify", lambda name, **kw: Task(name, (4, 6, 2), None, lambda s: ToyEnv(),
+                                                    max_steps=60))
+
+
+def toy_policy(model: str, seed: int = 0, mw: int | None = 2):
+    rng = np.random.default_rng(seed)
+    rows = 4 * 6 + 6 * 2 if model == "hl" else 12
+    return wnchl.make_policy(model, (4, 6, 2), rng.uniform(-1, 1, (rows, 5)),
+                             mw=mw if model == "wnchl" else None, task="toy-verify")
+
+
+def test_c_controller_drives_the_episode_runner():
+    p = toy_policy("wnchl")
+    f_py = rollout(p, "toy-verify", seed=3)
+    f_c = rollout(c_controller(p, dtype="float64", name="toy_roll"), "toy-verify", seed=3)
+    assert f_c == pytest.approx(f_py, rel=1e-9)
+
+
+@pytest.mark.parametrize("model", ["wnchl", "nchl", "hl"])
+@pytest.mark.parametrize("dtype", ["float64", "float32"])
+def test_verify_toy_passes(model, dtype):
+    rep = verify(toy_policy(model), episodes=2, dtype=dtype, name=f"toy_{model}_{dtype}")
+    assert rep.passed, rep.to_text()
+    assert len(rep.episodes) == 2 and all(e.steps_python == 60 for e in rep.episodes)
+    if dtype == "float64":
+        assert rep.lockstep_max_abs <= 1e-9 and rep.fitness_max_rel_diff <= 1e-6
+        assert all(e.closed_loop_matched_steps == 60 for e in rep.episodes)
+    else:
+        e = rep.episodes[0]
+        assert e.lockstep_synced_max_abs <= 1e-4 and e.float32_floor_max_abs > 0
+    assert rep.memory.state_bytes == rep.memory.state_bytes_expected
+
+
+@pytest.mark.parametrize("dtype", ["float64", "float32"])
+def test_verify_catches_a_wrong_export(monkeypatch, dtype):
+    real = wv.to_cmodel
+
+    def sabotaged(policy, **kw):
+        cm = real(policy, **kw)
+        rules = cm.rules.copy()
+        rules[5, 3] += 1e-3  # one C value off by 1e-3
+        return type(cm)(**{**cm.__dict__, "rules": rules, "name": cm.name + "_bad"})
+
+    monkeypatch.setattr(wv, "to_cmodel", sabotaged)
+    rep = verify(toy_policy("wnchl"), dtype=dtype)
+    assert not rep.passed
+    assert "lockstep" in rep.failures[0]
+    if dtype == "float64":
+        assert rep.episodes[0].chaotic is False  # the toy system is not chaotic: a real failure
+
+
+def test_verify_cli_exit_codes(tmp_path, capsys, monkeypatch):
+    from wnchl.cli import main
+
+    path = toy_policy("nchl").save(tmp_path / "toy.policy")
+    assert main(["verify", str(path), "--episodes", "1", "--json", str(tmp_path / "r.json")]) == 0
+    out = capsys.readouterr().out
+    assert "PASS" in out and "memory report" in out and (tmp_path / "r.json").exists()
+    monkeypatch.setitem(wv.LOCKSTEP_TOL, "float64", -1.0)  # nothing can pass
+    assert main(["verify", str(path), "--task", "toy-verify"]) == 1
+    assert "FAIL: lockstep" in capsys.readouterr().out
+    assert main(["verify", str(path), "--task", "ant-medium"]) == 2
+    assert "do not fit task" in capsys.readouterr().err
+
+
+def _require(task: str) -> wnchl.Task:
+    if task not in task_names():
+        pytest.skip(f"task preset {task} is not registered yet")
+    return wnchl.make_task(task)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("task_name", ["ant-medium", "vsr-worm-high"])
+@pytest.mark.parametrize("model", ["wnchl", "nchl"])
+def test_closed_loop_verify_on_simulators(task_name, model):
+    task = _require(task_name)
+    rng = np.random.default_rng(1)
+    n = sum(task.sizes)
+    p = wnchl.make_policy(model, task.sizes, rng.uniform(-1, 1, (n, 5)),
+                          mw=2 if model == "wnchl" else None, eta=task.fixed_eta, task=task_name)
+    rep = verify(p, episodes=1, dtype="float64", max_steps=60, name=f"sim_{model}")
+    assert rep.passed, rep.to_text()
+    e = rep.episodes[0]
+    assert e.lockstep_max_abs <= 1e-9 and e.steps_python > 0
+    # closed loop either matches Python or provably diverges from rounding alone
+    assert e.fitness_rel_diff <= 1e-6 or e.chaotic
+    rep32 = verify(p, episodes=1, dtype="float32", max_steps=60, name=f"sim32_{model}")
+    assert rep32.passed, rep32.to_text()

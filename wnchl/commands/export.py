@@ -1,0 +1,50 @@
+"""``wnchl export``: write a policy as a fixed-size C99 controller plus its memory report.
+
+Output in DIR: NAME.h (sizes, state struct, API), NAME.c (rule table as static const,
+NAME_init, NAME_step), wnchl_math.h (runtime helpers), NAME.memory.json / .txt.
+``--model wnchl --mw M`` converts an NcHL policy to WNcHL first (and back with nchl).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from wnchl.errors import WnchlError
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("export", help="write a policy as C (NAME.h / NAME.c) + memory report",
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("policy", metavar="POLICY", help="policy file or run directory (best.policy)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    p.add_argument("--name", default="policy", help="C prefix and file stem (default: policy)")
+    p.add_argument("--model", choices=("hl", "nchl", "wnchl"), help="convert the policy first")
+    p.add_argument("--mw", type=int, help="window length M_w of a wnchl export")
+    p.add_argument("--dtype", choices=("float32", "float64"), default="float32",
+                   help="C real type (default float32)")
+    p.add_argument("--no-measure", action="store_true",
+                   help="do not compile on the host to measure sizeof / object sizes")
+    p.set_defaults(func=run)
+
+
+def policy_path(spec: str) -> Path:
+    path = Path(spec)
+    if path.is_dir() and (path / "best.policy").exists():
+        return path / "best.policy"
+    return path
+
+
+def run(args: argparse.Namespace) -> int:
+    import wnchl
+    from wnchl.export import export_policy
+
+    if args.mw is not None and args.mw < 1:
+        raise WnchlError(f"--mw must be >= 1, got {args.mw}")
+    policy = wnchl.load_policy(policy_path(args.policy))
+    res = export_policy(policy, args.out, name=args.name, dtype=args.dtype, model=args.model,
+                        mw=args.mw, measure=not args.no_measure)
+    for p in res.paths:
+        print(f"wrote {p}")
+    print(res.memory.to_text())
+    return 0

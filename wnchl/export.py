@@ -1,0 +1,308 @@
+"""Policy -> C: validation, the codegen model, the files on disk and the memory report.
+
+``export_policy(policy, out_dir, name=..., dtype=...)`` writes ``NAME.h``, ``NAME.c``,
+``wnchl_math.h`` and ``NAME.memory.json`` / ``NAME.memory.txt`` and returns an
+:class:`ExportResult`. Policies with non-finite rules, unknown models and names that
+are not usable C identifiers are refused with a one-line :class:`ExportError`.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import wnchl
+from wnchl.codegen.build import OPT, STRICT, BuildError, build, object_sizes
+from wnchl.codegen.generate import MODELS, CModel, CSources, generate, layout
+from wnchl.errors import WnchlError
+from wnchl.models.nchl import initial_weights
+from wnchl.nets import COLUMNS
+
+DTYPES = ("float32", "float64")
+
+_C_KEYWORDS = frozenset(
+    "auto break case char const continue default do double else enum extern float for goto "
+    "if inline int long register restrict return short signed sizeof static struct switch "
+    "typedef union unsigned void volatile while _Bool _Complex _Imaginary".split()
+)
+# A header named like a standard one would shadow it in a user's include path.
+_STD_HEADERS = frozenset(
+    "assert complex ctype errno fenv float inttypes iso646 limits locale math setjmp signal "
+    "stdarg stdbool stddef stdint stdio stdlib string tgmath time wchar wctype "
+    "wnchl_math".split()
+)
+_IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
+
+
+class ExportError(WnchlError):
+    """A policy or option that cannot be exported."""
+
+
+def check_name(name: str) -> str:
+    """Accept ``name`` as the C prefix and file stem, or raise ExportError."""
+    if not isinstance(name, str) or not _IDENT.match(name):
+        raise ExportError(
+            f"name {name!r} is not a C identifier (letters, digits, _; no leading digit)"
+        )
+    if name in _C_KEYWORDS:
+        raise ExportError(f"name {name!r} is a C keyword")
+    if name.startswith("__") or (name[0] == "_" and len(name) > 1 and name[1].isupper()):
+        raise ExportError(f"name {name!r} is reserved in C (leading __ or _ + capital)")
+    if name.lower() in _STD_HEADERS:
+        raise ExportError(f"name {name!r} would shadow the header <{name}.h>")
+    if len(name) > 48:
+        raise ExportError(f"name {name!r} is longer than 48 characters")
+    return name
+
+
+def to_cmodel(
+    policy: Any,
+    *,
+    name: str = "policy",
+    dtype: str = "float32",
+    model: str | None = None,
+    mw: int | None = None,
+    variant: str = "lowrank",
+) -> CModel:
+    """Validate ``policy`` (optionally converted to ``model`` / ``mw``) for export.
+
+    Args:
+        policy: a :class:`wnchl.Policy`.
+        name: C prefix and file stem (``NAME_step``, ``NAME.h``).
+        dtype: ``"float32"`` (microcontrollers) or ``"float64"`` (host, bit-level checks).
+        model: convert first (``"wnchl"`` ↔ ``"nchl"``, same rules), or None.
+        mw: window length for a WNcHL export (overrides the policy's).
+        variant: ``"lowrank"`` (the export) or ``"naive"`` (WNcHL benchmark baseline).
+    """
+    check_name(name)
+    if dtype not in DTYPES:
+        raise ExportError(f"dtype must be one of {', '.join(DTYPES)}, got {dtype!r}")
+    if getattr(policy, "model", None) not in MODELS:
+        raise ExportError(
+            f"cannot export model {getattr(policy, 'model', None)!r} "
+            f"(supported: {', '.join(MODELS)})"
+        )
+    if model is not None and model not in MODELS:
+        raise ExportError(f"cannot export model {model!r} (supported: {', '.join(MODELS)})")
+    target = model or policy.model
+    if mw is not None and target != "wnchl":
+        raise ExportError(f"--mw only applies to a wnchl export, not {target}")
+    if target != policy.model or (mw is not None and mw != policy.mw):
+        if target == "wnchl" and mw is None and policy.mw is None:
+            raise ExportError("a wnchl export needs a window length (--mw)")
+        policy = policy.with_model(target, mw=mw)
+    rules = np.asarray(policy.rules, dtype=np.float64)
+    bad = ~np.isfinite(rules)
+    if bad.any():
+        r, c = np.argwhere(bad)[0]
+        raise ExportError(
+            f"policy has {int(bad.sum())} non-finite rule value(s) (first: row {r}, "
+            f"column {COLUMNS[c]}); refusing to export"
+        )
+    if dtype == "float32":
+        big = np.abs(rules) > np.finfo(np.float32).max
+        if big.any():
+            r, c = np.argwhere(big)[0]
+            raise ExportError(
+                f"rule value {rules[r, c]:g} (row {r}, column {COLUMNS[c]}) overflows float32"
+            )
+    w0 = None
+    if policy.model != "wnchl" and policy.w0 != "zeros":
+        w0 = initial_weights(tuple(policy.sizes), policy.w0, policy.seed)
+    source = f"{policy.model} policy, sizes {'-'.join(map(str, policy.sizes))}"
+    if getattr(policy, "task", None):
+        source += f", task {policy.task}"
+    if policy.model == "wnchl":
+        source += f", M_w {policy.mw}"
+    if w0 is not None:
+        source += f", W0 {policy.w0} seed {policy.seed}"
+    return CModel(
+        name=name,
+        model=policy.model,
+        sizes=tuple(int(s) for s in policy.sizes),
+        rules=rules,
+        dtype=dtype,
+        mw=policy.mw if policy.model == "wnchl" else None,
+        input_activation=policy.input_activation,
+        w0=w0,
+        variant=variant,
+        source=source,
+        version=wnchl.__version__,
+    )
+
+
+@dataclass(frozen=True)
+class MemoryReport:
+    """How much memory the exported controller takes (bytes unless named *_values).
+
+    rule_*: the ``static const`` tables (flash on a microcontroller).
+    state_bytes: ``sizeof(NAME_state_t)`` measured on the host (None without a
+    compiler); state_bytes_expected: the same from the layout (values × size).
+    analytic_min_*: rules as stored (only effective entries) + the plastic memory
+    (WNcHL: the M_w·N window; HL/NcHL: the W weights); excludes the N-value scratch.
+    paper_*: MODELS.md's "memory to store" count (HL W+5W, NcHL W+5N, WNcHL 5N+M_w·N)
+    at this export's value size, to compare with the paper's kB figures.
+    host_text/data/bss: the compiled object (``size``; text includes the rule table).
+    """
+
+    name: str
+    model: str
+    dtype: str
+    sizes: tuple[int, ...]
+    mw: int | None
+    bytes_per_value: int
+    n_neurons: int
+    n_synapses: int
+    rule_values: int
+    rule_bytes: int
+    state_values: int
+    window_values: int
+    scratch_values: int
+    weight_values: int
+    state_bytes_expected: int
+    state_bytes: int | None
+    stack_values: int
+    analytic_min_values: int
+    analytic_min_bytes: int
+    paper_values: int
+    paper_bytes: int
+    host_text: int | None
+    host_data: int | None
+    host_bss: int | None
+    note: str = ""
+
+    def as_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["sizes"] = list(self.sizes)
+        return d
+
+    def to_text(self) -> str:
+        kb = 1000.0
+        lines = [
+            f"memory report: {self.name} ({self.model}, {'-'.join(map(str, self.sizes))}, "
+            f"{self.dtype}{f', M_w = {self.mw}' if self.mw else ''})",
+            f"  rules (const, flash) : {self.rule_values:>8} values = {self.rule_bytes:>9} B",
+            f"  state (RAM, sizeof)  : {self.state_values:>8} values = "
+            f"{self.state_bytes if self.state_bytes is not None else '?':>9} B"
+            f"  [window {self.window_values}, weights {self.weight_values}, "
+            f"scratch {self.scratch_values}]",
+            f"  step stack locals    : {self.stack_values:>8} values",
+            f"  analytic minimum     : {self.analytic_min_values:>8} values = "
+            f"{self.analytic_min_bytes / kb:9.2f} kB",
+            f"  paper's count        : {self.paper_values:>8} values = "
+            f"{self.paper_bytes / kb:9.2f} kB",
+        ]
+        if self.host_text is not None:
+            lines.append(
+                f"  host object          : text {self.host_text} B, data {self.host_data} B, "
+                f"bss {self.host_bss} B"
+            )
+        if self.note:
+            lines.append(f"  note: {self.note}")
+        return "\n".join(lines)
+
+
+def _bridge_library(cm: CModel, src: CSources) -> Path:
+    from wnchl.codegen.generate import render_bridge
+
+    files = dict(src.files)
+    files[f"{cm.name}_bridge.c"] = render_bridge(cm)
+    return build(files, [f"{cm.name}.c", f"{cm.name}_bridge.c"], kind="shared",
+                 output=f"lib{cm.name}.so")
+
+
+def memory_report(cm: CModel, src: CSources | None = None, *, measure: bool = True) -> MemoryReport:
+    """The memory report of an export; ``measure`` compiles it to read sizeof and ``size``."""
+    src = src or generate(cm)
+    lay = layout(cm)
+    bpv = 4 if cm.dtype == "float32" else 8
+    sizes = tuple(cm.sizes)
+    n, w = lay.n_neurons, lay.n_synapses
+    plastic = lay.window_values if cm.model == "wnchl" else lay.weight_values
+    rule_min = lay.rule_values - (w if cm.w0 is not None else 0)
+    mw = int(cm.mw or 0)
+    paper = {"hl": w + 5 * w, "nchl": w + 5 * n, "wnchl": 5 * n + mw * n}[cm.model]
+    state_bytes = text = data = bss = None
+    note = ""
+    if measure:
+        try:
+            from wnchl.verify import load_library
+
+            state_bytes = load_library(cm, src).state_size
+            obj = build(dict(src.files), [f"{cm.name}.c"], kind="object",
+                        output=f"{cm.name}.o", flags=STRICT + OPT)
+            sizes_ = object_sizes(obj)
+            text, data, bss = sizes_["text"], sizes_["data"], sizes_["bss"]
+        except BuildError as exc:
+            note = f"not measured: {exc}"
+    return MemoryReport(
+        name=cm.name,
+        model=cm.model,
+        dtype=cm.dtype,
+        sizes=sizes,
+        mw=cm.mw,
+        bytes_per_value=bpv,
+        n_neurons=n,
+        n_synapses=w,
+        rule_values=lay.rule_values,
+        rule_bytes=lay.rule_values * bpv,
+        state_values=lay.state_values,
+        window_values=lay.window_values,
+        scratch_values=lay.scratch_values,
+        weight_values=lay.weight_values,
+        state_bytes_expected=lay.state_bytes(bpv),
+        state_bytes=state_bytes,
+        stack_values=lay.stack_values,
+        analytic_min_values=rule_min + plastic,
+        analytic_min_bytes=(rule_min + plastic) * bpv,
+        paper_values=paper,
+        paper_bytes=paper * bpv,
+        host_text=text,
+        host_data=data,
+        host_bss=bss,
+        note=note,
+    )
+
+
+@dataclass(frozen=True)
+class ExportResult:
+    cmodel: CModel
+    sources: CSources
+    paths: list[Path]
+    memory: MemoryReport
+
+
+def export_policy(
+    policy: Any,
+    out_dir: str | Path,
+    *,
+    name: str = "policy",
+    dtype: str = "float32",
+    model: str | None = None,
+    mw: int | None = None,
+    measure: bool = True,
+) -> ExportResult:
+    """Write the C export of ``policy`` into ``out_dir`` and return files + memory report."""
+    cm = to_cmodel(policy, name=name, dtype=dtype, model=model, mw=mw)
+    src = generate(cm)
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ExportError(f"{out}: exists and is not a directory")
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for fname, text in src.files.items():
+        p = out / fname
+        p.write_text(text, encoding="utf-8")
+        paths.append(p)
+    mem = memory_report(cm, src, measure=measure)
+    pj = out / f"{name}.memory.json"
+    pj.write_text(json.dumps(mem.as_dict(), indent=2) + "\n", encoding="utf-8")
+    pt = out / f"{name}.memory.txt"
+    pt.write_text(mem.to_text() + "\n", encoding="utf-8")
+    paths += [pj, pt]
+    return ExportResult(cmodel=cm, sources=src, paths=paths, memory=mem)
