@@ -1,0 +1,273 @@
+"""VSREnv: a voxel-based soft robot walking on a 2-D terrain, Gymnasium-style.
+
+Order of events, as in the Java simulator's loop (world step, then the robot
+senses and acts): ``reset`` places the robot and advances one control period
+with no actuation, then senses; each ``step(action)`` sets the rest lengths
+from ``action`` (one signal per voxel, clipped to [-1, 1], +1 = contract),
+advances one control period and senses again.
+
+Solver settings are fixed (see ``SUBSTEPS``, ``ITERATIONS``): fitness values are
+only comparable under one setting, since the gaits are chaotic in them.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pymunk
+from pymunk._chipmunk_cffi import lib as _cp
+
+from wnchl.errors import WnchlError
+from wnchl.tasks.vsr.robot import RobotSpec
+from wnchl.tasks.vsr.sensors import COL_POS, SensorBank
+from wnchl.tasks.vsr.terrain import Terrain, parse_terrain
+from wnchl.tasks.vsr.voxel import (
+    DAMPING_PER_S,
+    ELASTICITY,
+    FRICTION,
+    GROUND_CATEGORY,
+    GROUND_COLLISION,
+    ROBOT_COLLISION,
+    SIDE,
+    BuiltRobot,
+    RestLengthWriter,
+    build_robot,
+    spring_ranges,
+)
+
+DT = 1.0 / 60.0  # control period (s)
+EPISODE_STEPS = 3600  # 60 s
+SUBSTEPS = 3  # physics steps per control period: pymunk dt = 1/180 s
+ITERATIONS = 4  # pymunk solver iterations per physics step
+GRAVITY = -9.8  # m/s², dyn4j's default
+COLLISION_SLOP = 0.01  # m of overlap allowed (pymunk's default 0.1 is for pixel units)
+COLLISION_BIAS = (1.0 - 0.3) ** 60  # overlap left after 1 s: fix 30 % per 1/60 s (pymunk: 10 %)
+PLACE_X = 11.0  # robot's left edge (m)
+PLACE_GAP = 1.0  # initial gap between the robot and the ground (m)
+TRAIN = "train"
+VALIDATION = "validation"  # hilly-3-30-(seed mod 5): seeds 0-4 are the validation terrains
+TRAIN_HILLS = (3.0, 30.0)  # training terrains are hilly-3-30-<derived seed>
+_TRAIN_TAG = 0x565352  # "VSR": separates the terrain stream from other uses of a seed
+
+
+def train_terrain_seed(episode_seed: int) -> int:
+    """The hilly seed of a training evaluation, derived from the episode seed.
+
+    ``5 + SeedSequence([episode_seed, 0x565352]).generate_state(1)[0] mod (2³¹ − 5)``:
+    a fresh, reproducible terrain per evaluation that never equals a validation
+    terrain (seeds 0–4).
+    """
+    state = np.random.SeedSequence([int(episode_seed) & 0xFFFFFFFFFFFFFFFF, _TRAIN_TAG])
+    return 5 + int(state.generate_state(1, np.uint64)[0] % np.uint64(2**31 - 5))
+
+
+class VSREnv:
+    """One robot on one terrain; reuse across episodes with ``reset(seed=...)``.
+
+    Args:
+        robot: shape and sensors (see :mod:`wnchl.tasks.vsr.robot`).
+        terrain: ``"train"`` (a fresh ``hilly-3-30-S`` per episode, S derived from
+            the episode seed by :func:`train_terrain_seed`), ``"validation"``
+            (``hilly-3-30-(seed mod 5)``), ``"flat"`` or
+            ``"hilly-H-W-SEED"``. ``reset(options={"terrain": ...})`` overrides it
+            for one episode.
+        seed: seeds the episode seeds drawn when ``reset`` gets ``seed=None``.
+        episode_steps: control steps before ``truncated`` (3600 = 60 s).
+    """
+
+    metadata = {"dt": DT}
+    fast_springs = True  # False: set rest lengths through pymunk (reference path, tests)
+
+    def __init__(
+        self,
+        robot: RobotSpec,
+        terrain: str = TRAIN,
+        seed: int | None = None,
+        episode_steps: int = EPISODE_STEPS,
+    ) -> None:
+        if terrain not in (TRAIN, VALIDATION):
+            parse_terrain(terrain)  # fail early on a bad name
+        self.robot = robot
+        self.terrain_name = terrain
+        self.episode_steps = int(episode_steps)
+        self.observation_size = robot.n_inputs
+        self.action_size = robot.n_voxels
+        self._inv_n = 1.0 / robot.n_voxels
+        self.sensors = SensorBank(robot)
+        lo, rest, hi = (np.tile(r, robot.n_voxels) for r in spring_ranges())
+        self._rest, self._dlo, self._dhi = rest, rest - lo, hi - rest
+        self._rng = np.random.default_rng(seed)
+        self._terrain_cache: dict[str, Terrain] = {}
+        self.space: pymunk.Space | None = None
+        self.built: BuiltRobot | None = None
+        self.terrain: Terrain | None = None
+        self._steps = 0
+        self._x0 = self._x = 0.0
+        self.action = np.zeros(robot.n_voxels)
+
+    # -- world building ------------------------------------------------------
+    def _terrain_for(self, name: str, seed: int) -> Terrain:
+        h, w = TRAIN_HILLS
+        if name == TRAIN:
+            name = f"hilly-{int(h)}-{int(w)}-{train_terrain_seed(seed)}"
+        elif name == VALIDATION:
+            name = f"hilly-{int(h)}-{int(w)}-{seed % 5}"
+        t = self._terrain_cache.get(name)
+        if t is None:
+            t = parse_terrain(name)
+            if len(self._terrain_cache) > 64:
+                self._terrain_cache.clear()
+            self._terrain_cache[name] = t
+        return t
+
+    def _build(self, terrain: Terrain) -> None:
+        # A fresh space each episode: chipmunk keeps warm-start impulses and contact
+        # caches in its objects, so reusing them would make episodes depend on history.
+        space = pymunk.Space()
+        space.gravity = (0.0, GRAVITY)
+        space.iterations = ITERATIONS
+        space.damping = math.exp(-DAMPING_PER_S)  # velocity kept after 1 s
+        space.collision_slop = COLLISION_SLOP
+        space.collision_bias = COLLISION_BIAS
+        ground_filter = pymunk.ShapeFilter(categories=GROUND_CATEGORY)
+        bottom = terrain.bottom
+        xs, ys = terrain.xs.tolist(), terrain.ys.tolist()
+        quads = []
+        for i in range(len(xs) - 1):
+            quad = pymunk.Poly(
+                space.static_body,
+                [(xs[i], ys[i]), (xs[i], bottom), (xs[i + 1], bottom), (xs[i + 1], ys[i + 1])],
+            )
+            quad.friction = FRICTION
+            quad.elasticity = ELASTICITY
+            quad.filter = ground_filter
+            quad.collision_type = GROUND_COLLISION
+            quads.append(quad)
+        space.add(*quads)
+        built = build_robot(space, self.robot, self._placement(terrain))
+        self.sensors.attach(space, built)
+        space.on_collision(
+            ROBOT_COLLISION,
+            GROUND_COLLISION,
+            begin=self.sensors.on_begin,
+            separate=self.sensors.on_separate,
+        )
+        self.space, self.built, self.terrain = space, built, terrain
+        self._writer = RestLengthWriter(built.springs) if self.fast_springs else _SlowWriter(built)
+        self._spring_voxel = built.spring_voxel
+        space.step(0.0)  # pymunk's own first-step checks (masses, moments); advances nothing
+
+    def _placement(self, terrain: Terrain) -> tuple[float, float]:
+        """Bottom-left corner so that the left edge is at x = 11 m, 1 m above the ground."""
+        grid = self.robot.grid
+        x0 = PLACE_X
+        # Lowest robot point per column (its lowest voxel's bottom), against the ground
+        # there, sampled densely and at the profile's own vertices.
+        gap = math.inf
+        for col in range(grid.shape[1]):
+            rows = np.nonzero(grid[:, col])[0]
+            if len(rows) == 0:
+                continue
+            lo, hi = x0 + col * SIDE, x0 + (col + 1) * SIDE
+            xs = np.concatenate(
+                [np.linspace(lo, hi, 31), terrain.xs[(terrain.xs > lo) & (terrain.xs < hi)]]
+            )
+            gap = min(gap, float(rows[0] * SIDE - np.max(terrain.height_at(xs))))
+        return x0, PLACE_GAP - gap
+
+    # -- Env protocol --------------------------------------------------------
+    def reset(
+        self, *, seed: int | None = None, options: dict | None = None
+    ) -> tuple[np.ndarray, dict]:
+        """Build the world for this episode; returns the first observation (t = 1/60 s)."""
+        if seed is None:
+            seed = int(self._rng.integers(2**31))
+        name = (options or {}).get("terrain", self.terrain_name)
+        self._build(self._terrain_for(str(name), int(seed)))
+        self._steps = 0
+        self.action = np.zeros(self.robot.n_voxels)
+        self._x0 = float(self.sensors.read_state()[:, COL_POS][self.built.corner_body].mean())
+        self._advance()
+        obs = self.sensors.sense()
+        self._x = float(self.sensors.centres_c.real.sum()) * self._inv_n
+        return obs, self._info(terrain=self.terrain.name)
+
+    def _advance(self) -> None:
+        h = DT / SUBSTEPS
+        space = self.space._space
+        step = _cp.cpSpaceStep
+        # pymunk's Space.step only adds deferred add/remove and post-step work around
+        # this call; we use none of them, so call chipmunk directly.
+        for _ in range(SUBSTEPS):
+            step(space, h)
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+        """Apply one signal per voxel (grid order), advance 1/60 s, sense.
+
+        Reward = this step's x displacement of the robot's centre (m); the episode
+        is ``terminated`` only if the physics blows up (non-finite state).
+        """
+        if self.space is None:
+            raise WnchlError("VSREnv.step called before reset")
+        a = np.asarray(action, dtype=np.float64).reshape(-1)
+        if a.shape[0] != self.action_size:
+            raise WnchlError(
+                f"VSR action has {a.shape[0]} values, the robot has {self.action_size} voxels"
+            )
+        if not np.isfinite(a).all():
+            a = np.nan_to_num(a, nan=0.0)
+        a = np.clip(a, -1.0, 1.0)
+        self.action = a
+        fs = a[self._spring_voxel]
+        self._writer.write(self._rest - np.where(fs >= 0.0, self._dlo, self._dhi) * fs)
+        x_before = self._x
+        self._advance()
+        self._steps += 1
+        obs = self.sensors.sense()
+        x = float(self.sensors.centres_c.real.sum()) * self._inv_n
+        if not np.isfinite(x):  # the physics blew up: end the episode, keep the last x
+            obs = np.nan_to_num(obs, nan=0.5, posinf=1.0, neginf=0.0)
+            return obs, 0.0, True, False, self._info(unstable=True)
+        self._x = x
+        info = {"x": x, "x0": self._x0, "t": (self._steps + 1) * DT, "steps": self._steps}
+        return obs, x - x_before, False, self._steps >= self.episode_steps, info
+
+    def _info(self, **extra: object) -> dict:
+        return {
+            "x": self._x,
+            "x0": self._x0,
+            "t": (self._steps + 1) * DT,
+            "steps": self._steps,
+            **extra,
+        }
+
+    def close(self) -> None:
+        self.space = None
+        self.built = None
+
+    # -- helpers for tests and the renderer ---------------------------------
+    def ground_clearance(self) -> float:
+        """Smallest height (m) of any corner-square vertex above the ground under it.
+
+        Negative values are penetration; a body that tunnelled through the ground
+        shows up as metres below it.
+        """
+        pts = []
+        for shapes in self.built.corner_shapes:
+            for shape in shapes:
+                body = shape.body
+                pts.extend(tuple(body.local_to_world(v)) for v in shape.get_vertices())
+        p = np.array(pts)
+        return float((p[:, 1] - self.terrain.height_at(p[:, 0])).min())
+
+
+class _SlowWriter:
+    """Rest lengths through pymunk's public setter (the reference for the fast path)."""
+
+    def __init__(self, built: BuiltRobot) -> None:
+        self._springs = built.springs
+
+    def write(self, lengths: np.ndarray) -> None:
+        for s, v in zip(self._springs, lengths.tolist(), strict=True):
+            s.rest_length = v
