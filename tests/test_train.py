@@ -1,0 +1,221 @@
+"""The run loop: run directory contents, learning on the toy task, resume == uninterrupted,
+Ctrl-C, config errors, and the train / eval / plot commands."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_es_toytask import register_toy
+
+import wnchl
+from wnchl.cli import main
+from wnchl.errors import ConfigError, WnchlError
+from wnchl.train import (
+    load_checkpoint,
+    load_config_file,
+    make_config,
+    read_log,
+    resume,
+    to_toml,
+    train,
+)
+
+register_toy()
+TESTS = str(Path(__file__).parent)
+
+
+def _cfg(out: Path, **kw) -> object:
+    base = dict(task="toy-target", model="nchl", es="es1", pop=12, gens=6, out=str(out),
+                plugins=["test_es_toytask"])
+    return make_config({**base, **kw})
+
+
+def _strip(log: list[dict]) -> list[dict]:
+    return [{k: v for k, v in r.items() if k not in ("gen_time", "wall_time")} for r in log]
+
+
+def test_run_dir_holds_config_log_best_policy_and_checkpoint(tmp_path: Path) -> None:
+    res = train(_cfg(tmp_path / "run", gens=4), progress="off")
+    run = tmp_path / "run"
+    assert res.generations == 4 and not res.interrupted
+    cfg_toml = tomllib.loads((run / "config.toml").read_text())
+    cfg_json = json.loads((run / "config.json").read_text())
+    assert cfg_toml == {k: v for k, v in cfg_json.items() if v is not None}
+    assert cfg_json["pop"] == 12 and cfg_json["sigma"] == 0.35 and cfg_json["parents"] == 3
+    log = read_log(run)
+    assert [r["gen"] for r in log] == [0, 1, 2, 3]
+    for key in ("best", "mean", "std", "min", "sigma", "evaluations", "env_steps", "wall_time"):
+        assert key in log[0]
+    assert [r["evaluations"] for r in log] == [12, 23, 34, 45]  # elite not re-evaluated
+    assert log[-1]["env_steps"] == 45 * 8
+    best = max(r["best"] for r in log)
+    assert res.best_fitness == best == log[-1]["best_so_far"]
+    pol = wnchl.load_policy(run / "best.policy")
+    assert pol.model == "nchl" and pol.task == "toy-target" and pol.meta["fitness"] == best
+    assert load_checkpoint(run)["state"].generation == 4
+    # The resolved config is itself a valid config for a new run.
+    assert make_config({**load_config_file(run / "config.toml"), "out": str(tmp_path / "b")})
+
+
+def test_training_raises_the_best_fitness(tmp_path: Path) -> None:
+    # Learning itself is tested per strategy in test_es.py; this checks the loop's plumbing.
+    train(_cfg(tmp_path / "r", gens=12, pop=16), progress="off")
+    log = read_log(tmp_path / "r")
+    assert log[-1]["best_so_far"] > log[0]["best"] + 0.3
+    assert all(b >= a for a, b in zip([r["best_so_far"] for r in log],
+                                      [r["best_so_far"] for r in log[1:]], strict=False))
+
+
+@pytest.mark.parametrize("es", ["es1", "es2", "cmaes", "sep-cmaes"])
+def test_interrupted_and_resumed_equals_uninterrupted(tmp_path: Path, es: str) -> None:
+    kw = dict(es=es, pop=10, gens=6)
+    train(_cfg(tmp_path / "full", **kw), progress="off")
+
+    def stop(rec: dict) -> None:
+        if rec["gen"] == 2:
+            raise KeyboardInterrupt
+
+    part = train(_cfg(tmp_path / "part", **kw), progress="off", callback=stop)
+    assert part.interrupted and part.generations == 3
+    assert len(read_log(tmp_path / "part")) == 3
+    done = resume(tmp_path / "part", progress="off")
+    assert done.generations == 6 and not done.interrupted
+    assert _strip(read_log(tmp_path / "part")) == _strip(read_log(tmp_path / "full"))
+    a = wnchl.load_policy(tmp_path / "full" / "best.policy")
+    b = wnchl.load_policy(tmp_path / "part" / "best.policy")
+    assert np.array_equal(a.rules, b.rules)
+
+
+def test_resume_can_extend_a_finished_run(tmp_path: Path) -> None:
+    train(_cfg(tmp_path / "full", gens=5), progress="off")
+    train(_cfg(tmp_path / "short", gens=3), progress="off")
+    resume(tmp_path / "short", overrides={"gens": 5, "workers": 2}, progress="off")
+    assert _strip(read_log(tmp_path / "short")) == _strip(read_log(tmp_path / "full"))
+    assert json.loads((tmp_path / "short" / "config.json").read_text())["gens"] == 5
+
+
+def test_resume_refuses_result_changing_overrides(tmp_path: Path) -> None:
+    train(_cfg(tmp_path / "r", gens=2), progress="off")
+    with pytest.raises(ConfigError, match="cannot change 'sigma' when resuming"):
+        resume(tmp_path / "r", overrides={"sigma": 0.2})
+    with pytest.raises(WnchlError, match="already holds a run"):
+        train(_cfg(tmp_path / "r", gens=2), progress="off")
+    with pytest.raises(WnchlError, match="no checkpoint.pkl"):
+        resume(tmp_path / "nothing")
+
+
+def test_resume_drops_log_lines_written_after_the_checkpoint(tmp_path: Path) -> None:
+    # A crash (not Ctrl-C: no final checkpoint) after logging generation 2, with the last
+    # checkpoint at generation 2 (gens 0-1 done), and a torn line from the kill.
+    train(_cfg(tmp_path / "full", gens=5), progress="off")
+
+    def crash(rec: dict) -> None:
+        if rec["gen"] == 2:
+            raise RuntimeError("power cut")
+
+    with pytest.raises(RuntimeError):
+        train(_cfg(tmp_path / "r", gens=5, checkpoint_every=2), progress="off", callback=crash)
+    run = tmp_path / "r"
+    with open(run / "log.jsonl", "a") as fh:
+        fh.write('{"gen": 3, "torn')
+    assert len(read_log(run)) == 3 and load_checkpoint(run)["state"].generation == 2
+    resume(run, progress="off")
+    assert _strip(read_log(run)) == _strip(read_log(tmp_path / "full"))
+
+
+@pytest.mark.slow
+def test_sigkill_then_resume_equals_uninterrupted(tmp_path: Path) -> None:
+    args = ["train", "--task", "toy-target", "--task-arg", "steps=400", "--model", "nchl",
+            "--es", "es2", "--pop", "16", "--gens", "8", "--plugin", "test_es_toytask",
+            "--progress", "off"]
+    env = {**os.environ, "PYTHONPATH": TESTS + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    code = "import sys; from wnchl.cli import main; sys.exit(main(sys.argv[1:]))"
+    out = tmp_path / "killed"
+    proc = subprocess.Popen([sys.executable, "-c", code, *args, "--out", str(out)], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 60
+    while time.time() < deadline:
+        if (out / "log.jsonl").exists() and len(read_log(out)) >= 3:
+            break
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    n_before = len(read_log(out))
+    assert 3 <= n_before < 8, "the run finished before it could be killed"
+    assert main(["train", "--resume", str(out), "--progress", "off"]) == 0
+    assert main([*args, "--out", str(tmp_path / "full")]) == 0
+    assert _strip(read_log(out)) == _strip(read_log(tmp_path / "full"))
+
+
+def test_cli_train_eval_plot_end_to_end(tmp_path: Path, capsys) -> None:
+    run = tmp_path / "cli"
+    cfg = tmp_path / "run.toml"
+    cfg.write_text(to_toml({"task": "toy-target", "model": "wnchl", "mw": 2, "es": "es1",
+                            "pop": 8, "gens": 3, "plugins": ["test_es_toytask"],
+                            "task_kwargs": {"steps": 5}}))
+    assert main(["train", "--config", str(cfg), "--gens", "2", "--out", str(run),
+                 "--progress", "off"]) == 0
+    out = capsys.readouterr().out
+    assert "done: 2 generations" in out
+    assert json.loads((run / "config.json").read_text())["gens"] == 2  # flag beats file
+    assert len(read_log(run)) == 2
+    assert main(["eval", str(run), "--episodes", "3", "--json", str(tmp_path / "s.json")]) == 0
+    scores = json.loads((tmp_path / "s.json").read_text())
+    pol = wnchl.load_policy(run / "best.policy")
+    task = wnchl.make_task("toy-target")
+    want = [wnchl.rollout(pol, task, seed=s) for s in scores["seeds"]]
+    assert scores["scores"] == want and "wnchl (mw=2): mean" in capsys.readouterr().out
+    assert main(["eval", str(run), "--episodes", "2", "--model", "wnchl", "--mw", "4"]) == 0
+    assert main(["plot", str(run), str(run), "--out", str(tmp_path / "f.png")]) == 0
+    assert (tmp_path / "f.png").stat().st_size > 1000
+
+
+@pytest.mark.parametrize(
+    "text,message",
+    [("task = 'toy-target'\npopsize = 4\n", "unknown key 'popsize' (did you mean 'pop'?)"),
+     ("task = 'toy-target'\nepisodes = 'ten'\n", "'episodes' must be int, got 'ten'"),
+     ("task = 'toy-target'\nes = 'es3'\n", "es must be one of"),
+     ("task = 'toy-target'\nmodel = 'wnchl'\n", "model wnchl needs --mw"),
+     ("task = 'toy-target'\nsigma = true\n", "'sigma' must be float"),
+     ("task = 'toy-target'\nes = 'es1'\nlr = 0.1\n", "strategy es1 does not take lr"),
+     ("task = 'toy-target\n", "invalid config file"),
+     ("task = 'no-such-task'\n", "unknown task 'no-such-task'")],
+)
+def test_bad_config_gives_a_one_line_error(tmp_path: Path, capsys, text: str,
+                                           message: str) -> None:
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text(text + "plugins = ['test_es_toytask']\n")
+    assert main(["train", "--config", str(cfg), "--out", str(tmp_path / "o"), "--gens", "1",
+                 "--progress", "off"]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1 and err.startswith("wnchl train: error:")
+
+
+def test_bad_task_arg_and_eval_errors(capsys, tmp_path: Path) -> None:
+    assert main(["train", "--task", "toy-target", "--task-arg", "steps", "--out",
+                 str(tmp_path / "x")]) == 2
+    assert "KEY=VALUE" in capsys.readouterr().err
+    assert main(["eval", str(tmp_path / "none.policy"), "--task", "toy-target"]) == 2
+    assert "no such policy file" in capsys.readouterr().err
+
+
+def test_one_generation_on_a_real_preset(tmp_path: Path) -> None:
+    names = wnchl.task_names()
+    preset = next((n for n in ("vsr-worm-high", "ant-medium") if n in names), None)
+    if preset is None:
+        pytest.skip("no physics preset registered yet (vsr-worm-high / ant-medium)")
+    model = dict(model="wnchl", mw=2)
+    cfg = make_config(dict(task=preset, es="es1", pop=4, gens=1, max_steps=30,
+                           out=str(tmp_path / "real"), **model))
+    res = train(cfg, progress="off")
+    assert res.generations == 1 and np.isfinite(res.best_fitness)
+    assert read_log(tmp_path / "real")[0]["env_steps"] <= 4 * 30

@@ -1,0 +1,96 @@
+"""``wnchl eval``: score a policy (or a baseline) over many episodes.
+
+POLICY is a policy file, a run directory (its ``best.policy``), or a baseline spec
+such as ``phasesin:f=1,phi=0.5`` (VSR). The paper reports the mean over 100
+rollouts; ``--model wnchl --mw M`` converts an NcHL policy to WNcHL first (RQ2).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from wnchl.errors import WnchlError
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("eval", help="score a policy over many episodes", description=__doc__,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("policy", metavar="POLICY", help="policy file, run dir or baseline spec")
+    p.add_argument("--task", help="task preset (default: the task the policy was trained on)")
+    p.add_argument("--episodes", type=int, default=100, help="rollouts (default 100)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the episode seeds (default 0)")
+    p.add_argument("--model", choices=("hl", "nchl", "wnchl"), help="convert the policy first")
+    p.add_argument("--mw", type=int, help="window length for --model wnchl")
+    p.add_argument("--max-steps", type=int, help="episode length limit (the task's own)")
+    p.add_argument("--workers", type=int, default=1, help="local worker processes (1)")
+    p.add_argument("--json", metavar="FILE", help="also write the scores as JSON")
+    p.set_defaults(func=run)
+
+
+def load_agent(spec: str, task_name: str | None) -> tuple[Any, str]:
+    """(policy or baseline, task name) from a POLICY argument."""
+    import wnchl
+
+    path = Path(spec)
+    if path.is_dir():
+        path = path / "best.policy"
+    if path.exists():
+        pol = wnchl.load_policy(path)
+        name = task_name or pol.task
+        if not name:
+            raise WnchlError(f"{path} does not record its task; pass --task")
+        return pol, name
+    if ":" in spec:
+        if not task_name:
+            raise WnchlError(f"baseline {spec!r} needs --task")
+        try:
+            from wnchl.tasks.vsr.phasesin import make_baseline
+        except ModuleNotFoundError as exc:
+            raise WnchlError(f"baselines are not available ({exc.name} missing)") from None
+        from wnchl.tasks.base import make_task
+
+        return make_baseline(spec, make_task(task_name)), task_name
+    raise WnchlError(f"{spec}: no such policy file or run directory")
+
+
+def run(args: argparse.Namespace) -> int:
+    from wnchl.evaluate import eval_seeds, evaluate_policy
+    from wnchl.tasks.base import make_task
+
+    if args.episodes < 1:
+        raise WnchlError(f"--episodes must be >= 1, got {args.episodes}")
+    if args.workers < 1:
+        raise WnchlError(f"--workers must be >= 1, got {args.workers}")
+    agent, task_name = load_agent(args.policy, args.task)
+    if args.model is not None:
+        if not hasattr(agent, "with_model"):
+            raise WnchlError("--model converts a policy file, not a baseline")
+        agent = agent.with_model(args.model, mw=args.mw)
+    elif args.mw is not None:
+        raise WnchlError("--mw goes with --model wnchl")
+    task = make_task(task_name)
+    if hasattr(agent, "sizes") and tuple(agent.sizes) != tuple(task.sizes):
+        raise WnchlError(f"policy sizes {tuple(agent.sizes)} do not fit task {task_name} "
+                         f"(sizes {tuple(task.sizes)})")
+    seeds = eval_seeds(args.seed, args.episodes)
+    scores = evaluate_policy(agent, task, seeds, workers=args.workers,
+                             max_steps=args.max_steps, progress=True)
+    label = getattr(agent, "model", args.policy)
+    if getattr(agent, "mw", None):
+        label += f" (mw={agent.mw})"
+    print(f"{task_name} {label}: mean {scores.mean():.6g} ± {scores.std():.3g} over "
+          f"{len(scores)} episodes (median {np.median(scores):.6g}, min {scores.min():.6g}, "
+          f"max {scores.max():.6g})")
+    if args.json:
+        Path(args.json).write_text(json.dumps({
+            "policy": args.policy, "task": task_name, "model": getattr(agent, "model", None),
+            "mw": getattr(agent, "mw", None), "seed": args.seed, "seeds": seeds,
+            "scores": scores.tolist(), "mean": float(scores.mean()),
+            "std": float(scores.std()), "median": float(np.median(scores)),
+        }, indent=2) + "\n")
+    return 0

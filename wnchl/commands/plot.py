@@ -1,0 +1,87 @@
+"""``wnchl plot``: fitness curves of one or more runs, mean ± std over runs.
+
+Runs are grouped by (task, model, M_w, strategy) from their config; each group is one
+curve (the mean over its runs, with a ± std band when there are several).
+Needs matplotlib (``pip install 'wnchl[plot]'``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from wnchl.errors import WnchlError
+
+METRICS = ("best_so_far", "best", "mean")
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("plot", help="plot fitness curves of runs", description=__doc__,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("runs", nargs="+", metavar="RUN_DIR")
+    p.add_argument("--out", default="fitness.png", help="image file (default fitness.png)")
+    p.add_argument("--metric", choices=METRICS, default="best_so_far",
+                   help="per-generation value to plot (default best_so_far)")
+    p.add_argument("--x", choices=("gen", "evaluations"), default="gen", help="x axis")
+    p.add_argument("--title", help="figure title")
+    p.set_defaults(func=run)
+
+
+def group_runs(runs: list[str], metric: str, x: str) -> dict[str, dict[str, np.ndarray]]:
+    """{label: {"x": (T,), "mean": (T,), "std": (T,), "n": runs}}, truncated to the shortest run."""
+    from wnchl.train import CONFIG_JSON, read_log
+
+    groups: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
+    for run in runs:
+        cfg_path = Path(run) / CONFIG_JSON
+        if not cfg_path.exists():
+            raise WnchlError(f"{run}: not a run directory (no {CONFIG_JSON})")
+        cfg: dict[str, Any] = json.loads(cfg_path.read_text())
+        log = read_log(run)
+        if not log:
+            raise WnchlError(f"{run}: the log is empty")
+        model = cfg["model"] + (f" mw={cfg['mw']}" if cfg.get("mw") else "")
+        label = f"{cfg['task']} {model} {cfg['es']}"
+        xs = np.array([r[x] for r in log], dtype=float)
+        ys = np.array([r[metric] for r in log], dtype=float)
+        groups.setdefault(label, []).append((xs, ys))
+    out = {}
+    for label, curves in groups.items():
+        t = min(len(c[1]) for c in curves)
+        ys = np.stack([c[1][:t] for c in curves])
+        out[label] = {"x": curves[0][0][:t], "mean": ys.mean(axis=0), "std": ys.std(axis=0),
+                      "n": np.array(len(curves))}
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        raise WnchlError("plotting needs matplotlib: pip install 'wnchl[plot]'") from None
+    groups = group_runs(args.runs, args.metric, args.x)
+    fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=120)
+    for label, g in groups.items():
+        n = int(g["n"])
+        (line,) = ax.plot(g["x"], g["mean"], label=f"{label} (n={n})")
+        if n > 1:
+            ax.fill_between(g["x"], g["mean"] - g["std"], g["mean"] + g["std"],
+                            color=line.get_color(), alpha=0.2, linewidth=0)
+    ax.set_xlabel("generation" if args.x == "gen" else "evaluations")
+    ax.set_ylabel(args.metric.replace("_", " ") + " fitness")
+    if args.title:
+        ax.set_title(args.title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(args.out)
+    plt.close(fig)
+    print(f"wrote {args.out} ({len(groups)} curve(s) from {len(args.runs)} run(s))")
+    return 0

@@ -1,0 +1,110 @@
+"""``make demo``: train a WNcHL policy from scratch in a few minutes, then score it.
+
+Default preset: ``ant-medium`` (28-128-64-8). Why the Ant rather than the VSR worm:
+a poor Ant policy is stopped early (no progress after step 200), so the first
+generations cost ~0.2 s per evaluation, while every VSR episode runs its full 60 s
+of simulated time (~1 s of CPU); within a few minutes on 2 cores the Ant gets ~10x
+more evaluations and its fitness (distance walked / dt) visibly rises. Episodes are
+capped at 400 steps to bound the run time as the walkers improve.
+
+Usage: ``python -m wnchl.demo [--task ant-medium] [--gens 30] [--workers 2] [--out demo-out]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import shutil
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from wnchl.errors import WnchlError
+
+
+def export_and_verify(policy_path: Path, task_name: str, out_dir: Path) -> None:
+    """HOOK for the codegen / verify step of the demo (owned by the codegen engineer).
+
+    Called by :func:`main` only when ``wnchl.verify`` is importable. It delegates to
+    ``wnchl.verify.demo_export_and_verify(policy_path, task_name, out_dir)``, which the
+    codegen issue provides (export the policy to C, build it, check it against Python).
+    """
+    # ---- export + verify: to be completed by the codegen engineer ----------------------
+    import wnchl.verify as verify
+
+    step = getattr(verify, "demo_export_and_verify", None)
+    if step is None:
+        print("(wnchl.verify has no demo_export_and_verify yet: export/verify skipped)")
+        return
+    step(policy_path, task_name, out_dir)
+    # -------------------------------------------------------------------------------------
+
+
+def main(argv: list[str] | None = None) -> int:
+    import wnchl
+    from wnchl.es import random_policies
+    from wnchl.evaluate import eval_seeds, evaluate_policy
+    from wnchl.train import make_config, train
+
+    ap = argparse.ArgumentParser(prog="python -m wnchl.demo", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--task", default="ant-medium")
+    ap.add_argument("--gens", type=int, default=30)
+    ap.add_argument("--pop", type=int, default=20)
+    ap.add_argument("--mw", type=int, default=2)
+    ap.add_argument("--max-steps", type=int, default=400)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", default="demo-out")
+    args = ap.parse_args(argv)
+
+    out = Path(args.out)
+    run_dir = out / "run"
+    if (run_dir / "checkpoint.pkl").exists():  # a previous demo: start from scratch
+        shutil.rmtree(run_dir)
+    cfg = make_config(dict(task=args.task, model="wnchl", mw=args.mw, es="es1", pop=args.pop,
+                           gens=args.gens, seed=args.seed, max_steps=args.max_steps,
+                           workers=args.workers, out=str(run_dir)))
+    print(f"Training a WNcHL (M_w = {args.mw}) policy on {args.task} with ES1: pop {args.pop}, "
+          f"{args.gens} generations, {args.workers} workers, episodes <= {args.max_steps} steps")
+    print(f"{'gen':>4} {'best':>9} {'mean':>9} {'best so far':>12} {'time':>7}")
+    t0 = time.perf_counter()
+
+    def show(rec: dict) -> None:
+        print(f"{rec['gen']:4d} {rec['best']:9.2f} {rec['mean']:9.2f} {rec['best_so_far']:12.2f} "
+              f"{time.perf_counter() - t0:6.0f}s", flush=True)
+
+    try:
+        res = train(cfg, progress="off", callback=show)
+    except WnchlError as exc:
+        print(f"demo: error: {exc}", file=sys.stderr)
+        return 2
+    if res.interrupted:
+        print(f"interrupted; resume with: wnchl train --resume {run_dir}", file=sys.stderr)
+        return 130
+    policy_path = out / "wnchl-demo.policy"
+    shutil.copyfile(run_dir / "best.policy", policy_path)
+
+    # Re-score the best policy on fresh episodes, beside a random WNcHL policy.
+    task = wnchl.make_task(args.task)
+    seeds = eval_seeds(args.seed + 1, 6)
+    best = wnchl.load_policy(policy_path)
+    rand = random_policies("wnchl", task.sizes, 1, seed=args.seed, mw=args.mw,
+                           eta=task.fixed_eta, task=args.task)[0]
+    kw = dict(workers=args.workers, max_steps=args.max_steps)
+    f_best = evaluate_policy(best, task, seeds, **kw)
+    f_rand = evaluate_policy(rand, task, seeds, **kw)
+    print(f"\nbest policy on {len(seeds)} fresh episodes: {np.mean(f_best):.2f} "
+          f"(a random WNcHL policy: {np.mean(f_rand):.2f})")
+    print(f"saved {policy_path} (run directory: {run_dir}); "
+          f"total {time.perf_counter() - t0:.0f} s")
+
+    if importlib.util.find_spec("wnchl.verify") is not None:
+        export_and_verify(policy_path, args.task, out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,194 @@
+"""Evaluation backends: serial, a local process pool, and Ray (optional extra).
+
+Every backend has ``evaluate(genomes, seeds) -> list[EvalResult]`` (one result per
+genome, in order) and ``close()``. Workers hold one :class:`~wnchl.evaluate.Evaluator`
+each (one simulator world, built once and reused); the population is split into
+chunks of consecutive genomes. Each genome's result depends only on the genome
+and its episode seeds, so every backend and worker count gives bitwise the same
+fitness as serial evaluation.
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing as mp
+import os
+import signal
+import sys
+from typing import Any
+
+import numpy as np
+
+from wnchl.errors import ConfigError, WnchlError
+from wnchl.evaluate import EvalResult, EvalSpec, Evaluator
+
+BACKENDS = ("serial", "process", "ray")
+
+
+def _chunks(n: int, workers: int, per_worker: int = 4) -> list[range]:
+    """Consecutive index ranges, ~``per_worker`` per worker (to even out uneven episodes)."""
+    size = max(1, math.ceil(n / (workers * per_worker)))
+    return [range(i, min(n, i + size)) for i in range(0, n, size)]
+
+
+class SerialBackend:
+    """Evaluate in this process with one env."""
+
+    name = "serial"
+    workers = 1
+
+    def __init__(self, spec: EvalSpec) -> None:
+        self.evaluator = Evaluator(spec)
+
+    def evaluate(self, genomes: np.ndarray, seeds: list[list[int]]) -> list[EvalResult]:
+        return [self.evaluator.evaluate(g, s) for g, s in zip(genomes, seeds, strict=True)]
+
+    def close(self) -> None:
+        self.evaluator.close()
+
+
+# --- local process pool ------------------------------------------------------------
+
+_WORKER: Evaluator | None = None
+
+
+def single_thread_blas() -> None:
+    """Limit BLAS to one thread in this process: N workers x N BLAS threads on N cores
+    oversubscribe them (measured: 2 workers slower than 1 on the Ant). Needs threadpoolctl;
+    without it the env vars OPENBLAS_NUM_THREADS=1 / OMP_NUM_THREADS=1 do the same."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        return
+    threadpool_limits(1)
+
+
+def _init_worker(spec: EvalSpec) -> None:
+    global _WORKER
+    # Ctrl-C goes to the whole process group; the parent alone handles it.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    single_thread_blas()
+    _WORKER = Evaluator(spec)
+
+
+def _eval_chunk(job: tuple[np.ndarray, list[list[int]]]) -> list[EvalResult]:
+    genomes, seeds = job
+    assert _WORKER is not None
+    return [_WORKER.evaluate(g, s) for g, s in zip(genomes, seeds, strict=True)]
+
+
+def _mp_context() -> mp.context.BaseContext:
+    # fork keeps tasks registered at run time (plugins, tests) visible in workers and
+    # starts fast; the parent never holds a physics world, so forking is safe.
+    methods = mp.get_all_start_methods()
+    return mp.get_context("fork" if "fork" in methods and sys.platform != "darwin" else "spawn")
+
+
+class ProcessBackend:
+    """A local pool of ``workers`` processes, each with its own env, reused across generations."""
+
+    name = "process"
+
+    def __init__(self, spec: EvalSpec, workers: int) -> None:
+        self.workers = int(workers)
+        self._pool = _mp_context().Pool(self.workers, initializer=_init_worker, initargs=(spec,))
+
+    def evaluate(self, genomes: np.ndarray, seeds: list[list[int]]) -> list[EvalResult]:
+        genomes = np.asarray(genomes, dtype=np.float64)
+        jobs = [(genomes[r.start : r.stop], seeds[r.start : r.stop])
+                for r in _chunks(len(genomes), self.workers)]
+        out: list[EvalResult] = []
+        for part in self._pool.map(_eval_chunk, jobs, chunksize=1):
+            out.extend(part)
+        return out
+
+    def close(self) -> None:
+        self._pool.terminate()
+        self._pool.join()
+
+
+# --- Ray ------------------------------------------------------------------------------
+
+
+def _import_ray() -> Any:
+    try:
+        import ray
+    except ImportError as exc:
+        raise WnchlError(
+            "the ray backend needs Ray: pip install 'wnchl[ray]' (or use --backend process)"
+        ) from exc
+    return ray
+
+
+class RayBackend:
+    """``workers`` Ray actors, each holding one Evaluator (one env), on a local or remote cluster.
+
+    ``address=None`` starts a local Ray instance with ``num_cpus=workers``; otherwise
+    it connects to ``address`` (``"auto"``, ``"ray://host:10001"``, ...). Workers get
+    this process's ``sys.path`` so user plugins resolve the same way.
+    """
+
+    name = "ray"
+
+    def __init__(self, spec: EvalSpec, workers: int, address: str | None = None) -> None:
+        ray = _import_ray()
+        self._ray = ray
+        self.workers = int(workers)
+        self._owns = not ray.is_initialized()
+        if self._owns:
+            env = {"env_vars": {"PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}}
+            kwargs: dict[str, Any] = dict(
+                runtime_env=env, include_dashboard=False, log_to_driver=False,
+                configure_logging=False,
+            )
+            if address is None:
+                kwargs["num_cpus"] = self.workers
+            else:
+                kwargs["address"] = address
+            ray.init(**kwargs)
+
+        @ray.remote(num_cpus=1)
+        class _Actor:
+            def __init__(self, spec: EvalSpec) -> None:
+                single_thread_blas()
+                self.ev = Evaluator(spec)
+
+            def run(self, genomes: np.ndarray, seeds: list[list[int]]) -> list[EvalResult]:
+                return [self.ev.evaluate(g, s) for g, s in zip(genomes, seeds, strict=True)]
+
+        self._actors = [_Actor.remote(spec) for _ in range(self.workers)]
+
+    def evaluate(self, genomes: np.ndarray, seeds: list[list[int]]) -> list[EvalResult]:
+        from ray.util import ActorPool
+
+        genomes = np.asarray(genomes, dtype=np.float64)
+        pool = ActorPool(self._actors)
+        jobs = [(genomes[r.start : r.stop], seeds[r.start : r.stop])
+                for r in _chunks(len(genomes), self.workers)]
+        out: list[EvalResult] = []
+        # map (not map_unordered) returns chunks in submission order.
+        for part in pool.map(lambda a, job: a.run.remote(*job), jobs):
+            out.extend(part)
+        return out
+
+    def close(self) -> None:
+        for a in self._actors:
+            self._ray.kill(a)
+        self._actors = []
+        if self._owns:
+            self._ray.shutdown()
+
+
+def make_backend(
+    name: str, spec: EvalSpec, workers: int = 1, address: str | None = None
+) -> SerialBackend | ProcessBackend | RayBackend:
+    """``"process"`` with 1 worker is the serial backend (no pool to start)."""
+    if int(workers) != workers or workers < 1:
+        raise ConfigError(f"workers must be an integer >= 1, got {workers!r}")
+    if name == "serial" or (name == "process" and workers == 1):
+        return SerialBackend(spec)
+    if name == "process":
+        return ProcessBackend(spec, workers)
+    if name == "ray":
+        return RayBackend(spec, workers, address)
+    raise ConfigError(f"unknown backend {name!r} (known: {', '.join(BACKENDS)})")

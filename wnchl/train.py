@@ -1,0 +1,473 @@
+"""The training loop: config, run directory, JSONL log, best policy, checkpoints, resume.
+
+A run directory holds::
+
+    config.toml / config.json   the resolved configuration (every default filled in)
+    log.jsonl                   one JSON object per generation
+    best.policy                 the best genome so far, as a policy file
+    checkpoint.pkl              the full strategy state + bookkeeping, written atomically
+
+``train(cfg)`` runs a fresh run; ``resume(run_dir)`` continues one exactly: the
+log and best policy of an interrupted-and-resumed run equal those of an
+uninterrupted one with the same seed (wall times aside). Ctrl-C stops after
+writing a checkpoint of the last completed generation.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import json
+import math
+import os
+import pickle
+import sys
+import tempfile
+import time
+import tomllib
+from collections.abc import Callable
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from wnchl.errors import ConfigError, WnchlError
+from wnchl.es import STRATEGIES, make_strategy
+from wnchl.evaluate import EvalSpec, evaluate_population
+from wnchl.parallel import BACKENDS, make_backend
+
+CONFIG_TOML = "config.toml"
+CONFIG_JSON = "config.json"
+LOG = "log.jsonl"
+BEST = "best.policy"
+CHECKPOINT = "checkpoint.pkl"
+CHECKPOINT_FORMAT = "wnchl-checkpoint"
+CHECKPOINT_VERSION = 1
+MODELS = ("hl", "nchl", "wnchl")
+
+# Keys that only change how a run is executed, never its results: they may differ on resume.
+EXECUTION_KEYS = ("workers", "backend", "address", "out", "progress", "checkpoint_every")
+
+
+@dataclass
+class TrainConfig:
+    """Every setting of a run; each one is a ``--flag`` and a config-file key.
+
+    Strategy settings left as None take the strategy's default (paper values:
+    es1 pop 40, σ 0.35; es2 pop 500, σ 0.1, lr 0.2, decays 0.995 / 0.999).
+    """
+
+    task: str = ""
+    model: str = "nchl"
+    mw: int | None = None
+    es: str = "es1"
+    pop: int | None = None
+    gens: int = 500
+    sigma: float | None = None
+    lr: float | None = None
+    lr_decay: float | None = None
+    sigma_decay: float | None = None
+    lr_min: float | None = None
+    sigma_min: float | None = None
+    parents: int | None = None
+    init_range: float | None = None
+    seed: int = 0
+    episodes: int = 1
+    max_steps: int | None = None
+    eta: float | None = None  # None = the task's own setting (VSR: fixed 0.1; Ant: evolved)
+    input_activation: str = "tanh"
+    w0: str = "zeros"
+    workers: int = 1
+    backend: str = "process"
+    address: str | None = None
+    out: str = "runs/run"
+    checkpoint_every: int = 1
+    retry: bool = True
+    plugins: list[str] = field(default_factory=list)
+    task_kwargs: dict[str, Any] = field(default_factory=dict)
+
+    def strategy_params(self) -> dict[str, Any]:
+        return dict(
+            popsize=self.pop, sigma=self.sigma, lr=self.lr, lr_decay=self.lr_decay,
+            sigma_decay=self.sigma_decay, lr_min=self.lr_min, sigma_min=self.sigma_min,
+            parents=self.parents, init_range=self.init_range,
+        )
+
+    def eval_spec(self) -> EvalSpec:
+        return EvalSpec(
+            task=self.task, model=self.model, episodes=self.episodes, mw=self.mw, eta=self.eta,
+            input_activation=self.input_activation, w0=self.w0, policy_seed=self.seed,
+            max_steps=self.max_steps, env_seed=self.seed, task_kwargs=dict(self.task_kwargs),
+            plugins=tuple(self.plugins),
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+_FIELDS = {f.name: f for f in fields(TrainConfig)}
+_TYPES: dict[str, tuple[type, ...]] = {
+    "int": (int,), "float": (int, float), "str": (str,), "bool": (bool,),
+    "list[str]": (list,), "dict[str, Any]": (dict,),
+}
+
+
+def _check_value(key: str, value: Any) -> Any:
+    """Type-check one config value against its field annotation."""
+    ann = str(_FIELDS[key].type).replace(" | None", "")
+    optional = "None" in str(_FIELDS[key].type)
+    if value is None:
+        if optional:
+            return None
+        raise ConfigError(f"config key {key!r} cannot be empty")
+    want = _TYPES[ann]
+    if isinstance(value, bool) and ann != "bool":
+        raise ConfigError(f"config key {key!r} must be {ann}, got {value!r}")
+    if not isinstance(value, want):
+        raise ConfigError(f"config key {key!r} must be {ann}, got {value!r}")
+    if ann == "float":
+        value = float(value)
+        if not math.isfinite(value):
+            raise ConfigError(f"config key {key!r} must be finite, got {value!r}")
+    if ann == "list[str]" and not all(isinstance(v, str) for v in value):
+        raise ConfigError(f"config key {key!r} must be a list of strings, got {value!r}")
+    return value
+
+
+def make_config(values: dict[str, Any], *, source: str = "config") -> TrainConfig:
+    """Build and validate a config from a flat dict (unknown keys and bad values raise)."""
+    for key in values:
+        if key not in _FIELDS:
+            close = difflib.get_close_matches(key, list(_FIELDS), n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise ConfigError(f"{source}: unknown key {key!r}{hint}")
+    cfg = TrainConfig(**{k: _check_value(k, v) for k, v in values.items()})
+    validate(cfg)
+    return cfg
+
+
+def load_config_file(path: str | os.PathLike) -> dict[str, Any]:
+    """Read a TOML (or JSON) run config into a flat dict (``[task_kwargs]`` stays a table)."""
+    p = Path(path)
+    try:
+        text = p.read_bytes()
+    except OSError as exc:
+        raise ConfigError(f"cannot read config {p}: {exc.strerror}") from None
+    try:
+        data = json.loads(text) if p.suffix == ".json" else tomllib.loads(text.decode())
+    except (tomllib.TOMLDecodeError, json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{p}: invalid config file ({exc})") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{p}: a config file must hold a table of keys")
+    for key in data:  # check now so the message names the file
+        if key not in _FIELDS:
+            close = difflib.get_close_matches(key, list(_FIELDS), n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise ConfigError(f"{p}: unknown key {key!r}{hint}")
+    return data
+
+
+def validate(cfg: TrainConfig) -> None:
+    def need(cond: bool, msg: str) -> None:
+        if not cond:
+            raise ConfigError(msg)
+
+    need(bool(cfg.task), "no task given (--task PRESET or task = ... in the config)")
+    need(cfg.model in MODELS, f"model must be one of {', '.join(MODELS)}, got {cfg.model!r}")
+    need(cfg.es in STRATEGIES, f"es must be one of {', '.join(STRATEGIES)}, got {cfg.es!r}")
+    need(cfg.backend in BACKENDS, f"backend must be one of {', '.join(BACKENDS)}, "
+         f"got {cfg.backend!r}")
+    need(cfg.gens >= 1, f"gens must be >= 1, got {cfg.gens}")
+    need(cfg.episodes >= 1, f"episodes must be >= 1, got {cfg.episodes}")
+    need(cfg.workers >= 1, f"workers must be >= 1, got {cfg.workers}")
+    need(cfg.checkpoint_every >= 1, f"checkpoint_every must be >= 1, got {cfg.checkpoint_every}")
+    need(cfg.max_steps is None or cfg.max_steps >= 1,
+         f"max_steps must be >= 1, got {cfg.max_steps}")
+    if cfg.model == "wnchl":
+        need(cfg.mw is not None and cfg.mw >= 1, "model wnchl needs --mw M (window length >= 1)")
+    else:
+        need(cfg.mw is None, f"mw only applies to model wnchl, not {cfg.model}")
+
+
+# --- tiny TOML writer (flat keys + one table) --------------------------------------
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return repr(v) if math.isfinite(v) else ("nan" if math.isnan(v) else
+                                                  ("inf" if v > 0 else "-inf"))
+    if isinstance(v, str):
+        return json.dumps(v)  # a JSON string is a valid TOML basic string
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(f"cannot write {type(v).__name__} to TOML")
+
+
+def to_toml(data: dict[str, Any]) -> str:
+    """Flat keys first, then one ``[table]`` per dict value; None values are omitted."""
+    lines = [f"{k} = {_toml_value(v)}" for k, v in data.items()
+             if v is not None and not isinstance(v, dict)]
+    for k, v in data.items():
+        if isinstance(v, dict):
+            lines += ["", f"[{k}]"] + [f"{kk} = {_toml_value(vv)}" for kk, vv in v.items()
+                                      if vv is not None]
+    return "\n".join(lines) + "\n"
+
+
+# --- files ---------------------------------------------------------------------------
+
+
+def atomic_write(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` via a temp file in the same dir + fsync + rename."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def read_log(run_dir: str | os.PathLike) -> list[dict[str, Any]]:
+    """The run's per-generation records (a torn last line, from a kill, is ignored)."""
+    path = Path(run_dir) / LOG
+    if not path.exists():
+        raise WnchlError(f"{run_dir}: no {LOG} (not a run directory?)")
+    out = []
+    for line in path.read_text().splitlines():
+        try:
+            out.append(json.loads(line))
+        except json.JSONDecodeError:
+            break
+    return out
+
+
+def load_checkpoint(run_dir: str | os.PathLike) -> dict[str, Any]:
+    path = Path(run_dir) / CHECKPOINT
+    if not path.exists():
+        raise WnchlError(f"{run_dir}: no {CHECKPOINT} to resume from")
+    try:
+        with open(path, "rb") as fh:
+            ck = pickle.load(fh)
+    except Exception as exc:  # noqa: BLE001 - any unpickling failure is a bad file
+        raise WnchlError(f"{path}: unreadable checkpoint ({type(exc).__name__})") from None
+    if not isinstance(ck, dict) or ck.get("format") != CHECKPOINT_FORMAT:
+        raise WnchlError(f"{path}: not a wnchl checkpoint")
+    if ck.get("version", 0) > CHECKPOINT_VERSION:
+        raise WnchlError(f"{path}: checkpoint version {ck['version']} is too new; upgrade wnchl")
+    return ck
+
+
+# --- the run -------------------------------------------------------------------------
+
+
+@dataclass
+class TrainResult:
+    run_dir: Path
+    generations: int  # completed generations
+    best_fitness: float
+    best_generation: int
+    interrupted: bool = False
+
+
+class _Progress:
+    """tqdm on a terminal; otherwise a plain line every ``every`` generations."""
+
+    def __init__(self, mode: str, total: int, initial: int) -> None:
+        tty = sys.stdout.isatty()
+        self.mode = mode if mode != "auto" else ("bar" if tty else "lines")
+        self.every = max(1, total // 20)
+        self.bar = None
+        if self.mode == "bar":
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, initial=initial, unit="gen", dynamic_ncols=True)
+
+    def update(self, rec: dict[str, Any], total: int) -> None:
+        if self.bar is not None:
+            self.bar.set_postfix(best=f"{rec['best_so_far']:.4g}", mean=f"{rec['mean']:.4g}")
+            self.bar.update(1)
+        elif self.mode == "lines" and (rec["gen"] % self.every == 0 or rec["gen"] == total - 1):
+            print(f"gen {rec['gen']:4d}/{total}  best {rec['best']:.4g}  mean {rec['mean']:.4g}  "
+                  f"best so far {rec['best_so_far']:.4g}  ({rec['wall_time']:.1f} s)", flush=True)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _init_run_dir(cfg: TrainConfig, resolved: dict[str, Any]) -> Path:
+    run_dir = Path(cfg.out)
+    if (run_dir / CHECKPOINT).exists() or (run_dir / LOG).exists():
+        raise WnchlError(f"{run_dir} already holds a run: resume it with "
+                         f"`wnchl train --resume {run_dir}` or choose another --out")
+    run_dir.mkdir(parents=True, exist_ok=True)
+    _write_config(run_dir, resolved)
+    return run_dir
+
+
+def _write_config(run_dir: Path, resolved: dict[str, Any]) -> None:
+    atomic_write(run_dir / CONFIG_TOML, to_toml(resolved).encode())
+    atomic_write(run_dir / CONFIG_JSON, (json.dumps(resolved, indent=2) + "\n").encode())
+
+
+def _resolve(cfg: TrainConfig, strategy: Any) -> dict[str, Any]:
+    """The config with the strategy's defaults filled in (what the run really used)."""
+    d = cfg.to_dict()
+    d["pop"] = int(strategy.popsize)
+    for key in ("sigma", "lr", "lr_decay", "sigma_decay", "lr_min", "sigma_min", "parents",
+                "init_range"):
+        if hasattr(strategy, key) and getattr(strategy, key) is not None:
+            d[key] = getattr(strategy, key)
+    return d
+
+
+def train(
+    cfg: TrainConfig,
+    *,
+    progress: str = "auto",
+    callback: Callable[[dict[str, Any]], None] | None = None,
+    _resume: dict[str, Any] | None = None,
+) -> TrainResult:
+    """Run (or, through :func:`resume`, continue) a training run; see the module doc.
+
+    Args:
+        cfg: a validated config (:func:`make_config`).
+        progress: ``"auto"`` (tqdm on a terminal, plain lines otherwise), ``"bar"``,
+            ``"lines"`` or ``"off"``.
+        callback: called with each generation's log record after it is logged
+            (a KeyboardInterrupt raised there stops the run like Ctrl-C).
+    """
+    import wnchl
+
+    validate(cfg)
+    spec = cfg.eval_spec()
+    task = spec.make_task()
+    pkw = spec.policy_kwargs(task)
+    dim = wnchl.genome_size(cfg.model, tuple(task.sizes), pkw["eta"] is not None)
+    wnchl.policy_from_genome(np.zeros(dim), **pkw)  # fail here, not in a worker, on bad settings
+    strategy = make_strategy("sep-cmaes" if cfg.es == "sep-cmaes" else cfg.es,
+                             **cfg.strategy_params())
+
+    if _resume is None:
+        state = strategy.init(cfg.seed, dim)
+        run_dir = _init_run_dir(cfg, _resolve(cfg, strategy))
+        book = {"best_genome": None, "best_fitness": -math.inf, "best_generation": -1,
+                "evaluations": 0, "env_steps": 0, "wall_time": 0.0}
+        (run_dir / LOG).write_text("")
+    else:
+        run_dir = Path(cfg.out)
+        state, book = _resume["state"], dict(_resume["book"])
+        if hasattr(state, "es"):  # cma picks its popsize at init
+            strategy.popsize = int(state.es.popsize)
+        _write_config(run_dir, _resolve(cfg, strategy))  # gens may have been extended
+        # Drop log lines past the checkpoint (written just before a kill): they are redone.
+        kept = [r for r in read_log(run_dir) if r["gen"] < state.generation]
+        atomic_write(run_dir / LOG, "".join(json.dumps(r) + "\n" for r in kept).encode())
+        if book["best_genome"] is not None:
+            _save_best(run_dir, book, pkw, cfg)
+
+    def snapshot(st: Any, bk: dict[str, Any]) -> bytes:
+        # Pickled at commit time: cma's ask mutates its object, so a later pickle of
+        # the same state would not be the committed one.
+        ck = {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION,
+              "config": cfg.to_dict(), "state": st, "book": bk}
+        return pickle.dumps(ck, protocol=pickle.HIGHEST_PROTOCOL)
+
+    committed = snapshot(state, book)
+    if _resume is None:
+        atomic_write(run_dir / CHECKPOINT, committed)
+    bar = _Progress(progress, cfg.gens, state.generation)
+    backend = make_backend(cfg.backend, spec, cfg.workers, cfg.address)
+    interrupted = False
+    try:
+        with open(run_dir / LOG, "a") as log:
+            while state.generation < cfg.gens:
+                gen = state.generation
+                t0 = time.perf_counter()
+                pop, state = strategy.ask(state)
+                fitness, steps, evals = evaluate_population(
+                    backend, pop, seed=cfg.seed, generation=gen, episodes=cfg.episodes,
+                    retry=cfg.retry,
+                )
+                new_state, metrics = strategy.tell(state, pop, fitness)
+                book = dict(book)
+                i = int(np.argmax(fitness))
+                if fitness[i] > book["best_fitness"]:
+                    book.update(best_genome=pop[i].copy(), best_fitness=float(fitness[i]),
+                                best_generation=gen)
+                    _save_best(run_dir, book, pkw, cfg)
+                dt = time.perf_counter() - t0
+                book["evaluations"] += evals
+                book["env_steps"] += steps
+                book["wall_time"] += dt
+                rec = {
+                    "gen": gen,
+                    "best": float(fitness.max()),
+                    "mean": float(fitness.mean()),
+                    "std": float(fitness.std()),
+                    "min": float(fitness.min()),
+                    "best_so_far": book["best_fitness"],
+                    **{k: float(v) for k, v in metrics.items()},
+                    "evaluations": book["evaluations"],
+                    "env_steps": book["env_steps"],
+                    "gen_time": dt,
+                    "wall_time": book["wall_time"],
+                }
+                log.write(json.dumps(rec, allow_nan=False) + "\n")
+                log.flush()
+                state = new_state
+                committed = snapshot(state, book)
+                if state.generation % cfg.checkpoint_every == 0 or state.generation == cfg.gens:
+                    atomic_write(run_dir / CHECKPOINT, committed)
+                bar.update(rec, cfg.gens)
+                if callback is not None:
+                    callback(rec)
+    except KeyboardInterrupt:
+        interrupted = True
+        atomic_write(run_dir / CHECKPOINT, committed)
+    finally:
+        bar.close()
+        backend.close()
+    done = pickle.loads(committed)
+    state, book = done["state"], done["book"]
+    return TrainResult(run_dir, state.generation, book["best_fitness"], book["best_generation"],
+                       interrupted)
+
+
+def _save_best(run_dir: Path, book: dict[str, Any], pkw: dict[str, Any], cfg: TrainConfig) -> None:
+    import wnchl
+
+    pol = wnchl.policy_from_genome(book["best_genome"], **pkw)
+    meta = {"fitness": book["best_fitness"], "generation": book["best_generation"],
+            "es": cfg.es, "episodes": cfg.episodes, "train_seed": cfg.seed}
+    dataclasses.replace(pol, meta=meta).save(run_dir / BEST)
+
+
+def resume(
+    run_dir: str | os.PathLike,
+    *,
+    overrides: dict[str, Any] | None = None,
+    progress: str = "auto",
+    callback: Callable[[dict[str, Any]], None] | None = None,
+) -> TrainResult:
+    """Continue a run from its checkpoint. ``overrides`` may change execution keys
+    (workers, backend, address, progress, checkpoint_every) and ``gens`` (to extend a run)."""
+    ck = load_checkpoint(run_dir)
+    values = dict(ck["config"])
+    for k, v in (overrides or {}).items():
+        if k not in EXECUTION_KEYS and k != "gens" and v != values.get(k):
+            raise ConfigError(f"cannot change {k!r} when resuming (it would change the results)")
+        values[k] = v
+    values["out"] = str(run_dir)
+    cfg = make_config(values, source=str(Path(run_dir) / CHECKPOINT))
+    return train(cfg, progress=progress, callback=callback, _resume=ck)
