@@ -50,6 +50,7 @@ from __future__ import annotations
 import functools
 import math
 import os
+import sys
 from dataclasses import dataclass
 from typing import Any
 
@@ -76,8 +77,17 @@ pb: Any = None  # pybullet, imported by the first AntEnv: registering the tasks 
 def _load_pybullet() -> Any:
     global pb
     if pb is None:
-        import pybullet
-
+        # pybullet's C module prints a build-time banner on import; with one import per
+        # worker it clutters every training log, so the C-level stdout is muted meanwhile.
+        sys.stdout.flush()
+        saved = os.dup(1)
+        try:
+            with open(os.devnull, "wb") as null:
+                os.dup2(null.fileno(), 1)
+                import pybullet
+        finally:
+            os.dup2(saved, 1)
+            os.close(saved)
         pb = pybullet
     return pb
 
