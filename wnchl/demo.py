@@ -55,6 +55,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--pop", type=int, default=20)
     ap.add_argument("--mw", type=int, default=2)
     ap.add_argument("--max-steps", type=int, default=400)
+    # Two episodes per evaluation: with one, ES1's elite keeps a lucky score and the saved
+    # policy re-scores far below it (measured: 81.6 in training, 2.4 on fresh episodes);
+    # with two it re-scores 23 (random policies: -3.9) at twice the cost.
+    ap.add_argument("--episodes", type=int, default=2)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default="demo-out")
@@ -66,7 +70,7 @@ def main(argv: list[str] | None = None) -> int:
         shutil.rmtree(run_dir)
     cfg = make_config(dict(task=args.task, model="wnchl", mw=args.mw, es="es1", pop=args.pop,
                            gens=args.gens, seed=args.seed, max_steps=args.max_steps,
-                           workers=args.workers, out=str(run_dir)))
+                           episodes=args.episodes, workers=args.workers, out=str(run_dir)))
     print(f"Training a WNcHL (M_w = {args.mw}) policy on {args.task} with ES1: pop {args.pop}, "
           f"{args.gens} generations, {args.workers} workers, episodes <= {args.max_steps} steps")
     print(f"{'gen':>4} {'best':>9} {'mean':>9} {'best so far':>12} {'time':>7}")

@@ -47,6 +47,7 @@ alone is ~20 µs) and the NumPy calls kept for bitwise fidelity.
 
 from __future__ import annotations
 
+import ctypes
 import functools
 import math
 import os
@@ -77,16 +78,18 @@ pb: Any = None  # pybullet, imported by the first AntEnv: registering the tasks 
 def _load_pybullet() -> Any:
     global pb
     if pb is None:
-        # pybullet's C module prints a build-time banner on import; with one import per
-        # worker it clutters every training log, so the C-level stdout is muted meanwhile.
-        sys.stdout.flush()
-        saved = os.dup(1)
+        # pybullet's C module prints a build-time banner to stderr on import; with one
+        # import per worker it clutters every training log, so C-level stderr is muted.
+        sys.stderr.flush()
+        saved = os.dup(2)
         try:
             with open(os.devnull, "wb") as null:
-                os.dup2(null.fileno(), 1)
+                os.dup2(null.fileno(), 2)
                 import pybullet
+
+                ctypes.CDLL(None).fflush(None)
         finally:
-            os.dup2(saved, 1)
+            os.dup2(saved, 2)
             os.close(saved)
         pb = pybullet
     return pb
