@@ -59,6 +59,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="module to import in every worker (registers your own tasks)")
     p.add_argument("--task-arg", dest="task_kwargs", action="append", default=None,
                    metavar="KEY=VALUE", help="keyword argument for the task factory")
+    p.add_argument("--hidden", type=int, default=None, metavar="N",
+                   help="hidden layer size of a gym: task (same as --task-arg hidden=N)")
     p.add_argument("--progress", choices=("auto", "bar", "lines", "off"), default="auto",
                    help="progress display (auto: a bar on a terminal, lines otherwise)")
     p.set_defaults(func=run)
@@ -82,6 +84,8 @@ def cli_values(args: argparse.Namespace) -> dict[str, Any]:
     vals = {k: getattr(args, k) for k in keys if getattr(args, k) is not None}
     if args.task_kwargs is not None:
         vals["task_kwargs"] = _parse_task_args(args.task_kwargs)
+    if getattr(args, "hidden", None) is not None:
+        vals.setdefault("task_kwargs", {})["hidden"] = args.hidden
     return vals
 
 
