@@ -7,9 +7,9 @@ A policy file is a ``.npz`` archive holding ``rules`` (float64) and ``meta``
 
 from __future__ import annotations
 
+import io
 import json
 import os
-import tempfile
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from wnchl.errors import PolicyFileError, WnchlError
+from wnchl.fileio import atomic_write
 from wnchl.models import HL, NcHL, WNcHL
 from wnchl.models.base import check_input_activation
 from wnchl.nets import Net, check_model, check_sizes, genome_to_table, table_to_genome
@@ -98,19 +99,9 @@ class Policy:
         path = Path(path)
         meta = {"format": FORMAT, "version": VERSION, **self.describe(), "meta": self.meta}
         blob = np.frombuffer(json.dumps(meta, sort_keys=True).encode(), dtype=np.uint8)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                np.savez(fh, rules=np.asarray(self.rules, dtype=np.float64), meta=blob)
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
-        return path
+        buf = io.BytesIO()
+        np.savez(buf, rules=np.asarray(self.rules, dtype=np.float64), meta=blob)
+        return atomic_write(path, buf.getvalue())
 
 
 def _build(model: str, p: Policy, rules: np.ndarray, *, dtype: object, batched: bool,

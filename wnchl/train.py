@@ -22,7 +22,6 @@ import math
 import os
 import pickle
 import sys
-import tempfile
 import time
 import tomllib
 from collections.abc import Callable
@@ -35,6 +34,7 @@ import numpy as np
 from wnchl.errors import ConfigError, WnchlError
 from wnchl.es import STRATEGIES, make_strategy
 from wnchl.evaluate import EvalSpec, evaluate_population
+from wnchl.fileio import atomic_write
 from wnchl.parallel import BACKENDS, make_backend
 
 CONFIG_TOML = "config.toml"
@@ -220,21 +220,6 @@ def to_toml(data: dict[str, Any]) -> str:
 
 
 # --- files ---------------------------------------------------------------------------
-
-
-def atomic_write(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` via a temp file in the same dir + fsync + rename."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def read_log(run_dir: str | os.PathLike) -> list[dict[str, Any]]:
