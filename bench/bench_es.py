@@ -67,25 +67,52 @@ def _efficiency_rows() -> list[Row]:
     return rows
 
 
-def _learning_rows(gens: int = 20, seeds: tuple[int, ...] = (0, 1, 2)) -> list[Row]:
+LEARN_GENS, LEARN_POP, LEARN_SEEDS, RESCORE = 10, 20, (0, 1, 2), 5
+
+
+def _rescore_task(preset: str):
+    """Held-out scoring: the VSR validation terrains hilly-3-30-0..4; Ant fresh seeds."""
+    from wnchl.tasks import make_task
+
+    if preset.startswith("vsr"):
+        return make_task(preset, terrain="validation"), list(range(RESCORE))
+    return make_task(preset), list(range(10_000, 10_000 + RESCORE))
+
+
+def _learning_rows() -> list[Row]:
+    """NcHL vs HL after a fixed small budget: the baseline later work must beat.
+
+    ES1, population 20, 10 generations, 1 episode per evaluation, 3 seeds. Reported:
+    the median over seeds of the training best (the elite's own, lucky, score) and of
+    the best policy's mean over 5 held-out episodes (VSR: validation terrains).
+    """
+    from wnchl.evaluate import evaluate_policy
+    from wnchl.policy import load_policy
     from wnchl.train import make_config, train
 
     rows = []
     table = []
     for preset in _available():
+        task, seeds = _rescore_task(preset)
         for model in ("nchl", "hl"):
-            best = []
-            for seed in seeds:
+            best, held = [], []
+            for seed in LEARN_SEEDS:
                 with tempfile.TemporaryDirectory() as d:
-                    cfg = make_config(dict(task=preset, model=model, es="es1", gens=gens,
-                                           seed=seed, workers=2, out=d))
-                    best.append(train(cfg, progress="off").best_fitness)
-            med = float(np.median(best))
-            table.append((preset, model, med, best))
-            rows.append(Row("es", f"{preset} {model} ES1 {gens} gens best (median)", med))
-    print(f"\n{'preset':<16} {'model':<6} {'median best':>12}  seeds")
-    for preset, model, med, best in table:
-        print(f"{preset:<16} {model:<6} {med:12.3f}  {', '.join(f'{b:.3f}' for b in best)}")
+                    cfg = make_config(dict(task=preset, model=model, es="es1", gens=LEARN_GENS,
+                                           pop=LEARN_POP, seed=seed, workers=2, out=d))
+                    res = train(cfg, progress="off")
+                    best.append(res.best_fitness)
+                    pol = load_policy(res.run_dir / "best.policy")
+                    held.append(float(np.mean(evaluate_policy(pol, task, seeds, workers=2))))
+            med, med_held = float(np.median(best)), float(np.median(held))
+            table.append((preset, model, med, med_held, held))
+            label = f"{preset} {model} ES1 {LEARN_POP}x{LEARN_GENS}"
+            rows.append(Row("es", f"{label} train best (median)", med))
+            rows.append(Row("es", f"{label} held-out mean (median)", med_held))
+    print(f"\n{'preset':<16} {'model':<6} {'train best':>11} {'held-out':>9}  held-out per seed")
+    for preset, model, med, med_held, held in table:
+        print(f"{preset:<16} {model:<6} {med:11.3f} {med_held:9.3f}  "
+              f"{', '.join(f'{b:.3f}' for b in held)}")
     return rows
 
 
@@ -94,5 +121,5 @@ def run() -> list[Row]:
     if os.environ.get("WNCHL_BENCH_LEARNING") == "1":
         rows += _learning_rows()
     else:
-        print("(learning table skipped: set WNCHL_BENCH_LEARNING=1 to run it, ~tens of minutes)")
+        print("(learning table skipped: set WNCHL_BENCH_LEARNING=1 to run it, ~15 minutes)")
     return rows
