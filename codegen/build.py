@@ -63,12 +63,15 @@ def build(
     output: str,
     flags: tuple[str, ...] = STRICT + OPT,
     libs: tuple[str, ...] = ("-lm",),
+    cc: str | None = None,
 ) -> Path:
     """Compile ``sources`` (names in ``files``) into ``output`` and return its cached path.
 
-    ``kind`` is ``"shared"`` (a ``.so`` for cffi), ``"exe"`` or ``"object"``.
+    ``kind`` is ``"shared"`` (a ``.so`` for cffi), ``"exe"`` or ``"object"``; ``cc`` a
+    compiler other than the host's (a cross compiler: ``arm-none-eabi-gcc``, ``avr-gcc``).
+    Other files the compiler writes beside ``output`` (``*.su`` stack usage) are kept.
     """
-    cc = find_cc()
+    cc = cc or find_cc()
     extra = {"shared": ("-shared", "-fPIC"), "exe": (), "object": ("-c",)}[kind]
     h = hashlib.sha256()
     for part in (_cc_identity(cc), kind, output, *flags, *extra, *libs, *sources):

@@ -29,6 +29,9 @@ from wnchl.c_runtime import read as read_runtime
 MODELS = ("hl", "nchl", "wnchl")
 DTYPES = ("float32", "float64")
 VARIANTS = ("lowrank", "naive")
+# Stored-activation formats (window + this step's values): real, Q15 or Q7 fixed point.
+ACTIVATION_DTYPES = ("float", "int16", "int8")
+_QBITS = {"int16": 15, "int8": 7}
 
 
 @dataclass(frozen=True)
@@ -47,6 +50,8 @@ class CModel:
             (HL / NcHL only).
         variant: WNcHL step algorithm, ``"lowrank"`` (the export) or ``"naive"``.
         source: one line saying where the model came from (goes in the banner).
+        activation_dtype: stored activations as ``"float"`` (``real_t``), ``"int16"``
+            (Q15) or ``"int8"`` (Q7), rounded as ``wnchl.models.base.quantize`` does.
     """
 
     name: str
@@ -60,6 +65,7 @@ class CModel:
     variant: str = "lowrank"
     source: str = ""
     version: str = field(default="")
+    activation_dtype: str = "float"
 
 
 @dataclass(frozen=True)
@@ -77,10 +83,19 @@ class Layout:
     stack_values: int  # real_t locals in the step function (WNcHL's sums)
     eta_uniform: bool
 
-    def state_bytes(self, bytes_per_value: int, uint_bytes: int = 4) -> int:
-        """sizeof(NAME_state_t) on a target without padding surprises (LP64, ILP32)."""
-        raw = self.state_values * bytes_per_value + self.state_uints * uint_bytes
-        align = max(bytes_per_value, uint_bytes if self.state_uints else 1)
+    def state_bytes(self, bytes_per_value: int, uint_bytes: int = 4,
+                    act_bytes: int | None = None) -> int:
+        """sizeof(NAME_state_t) on a target without padding surprises (LP64, ILP32, AVR).
+
+        ``act_bytes``: bytes per stored activation (window + scratch) when they are
+        fixed point (1 for Q7, 2 for Q15); default ``bytes_per_value``.
+        """
+        ab = bytes_per_value if act_bytes is None else act_bytes
+        acts = self.window_values + self.scratch_values
+        raw = ((self.state_values - acts) * bytes_per_value + acts * ab
+               + self.state_uints * uint_bytes)
+        real_used = self.weight_values > 0 or ab == bytes_per_value
+        align = max(bytes_per_value if real_used else ab, uint_bytes if self.state_uints else 1)
         return -(-raw // align) * align
 
 
@@ -192,7 +207,12 @@ def _context(m: CModel) -> dict:
         add(f"{m.name}_w0", np.concatenate([np.ravel(w) for w in m.w0]),
             "initial weights W⁰ (layer, pre i, post j order)")
     is32 = m.dtype == "float32"
+    qbits = _QBITS.get(m.activation_dtype, 0)
     return dict(
+        quant=bool(qbits),
+        qbits=qbits,
+        act_dtype=m.activation_dtype,
+        act_ctype=f"int{qbits + 1}_t" if qbits else ("float" if is32 else "double"),
         name=m.name,
         N=m.name.upper(),
         model=m.model,
@@ -234,6 +254,10 @@ def check(m: CModel) -> None:
         raise ValueError("wnchl needs mw >= 1")
     if m.model == "wnchl" and m.w0 is not None:
         raise ValueError("wnchl has no initial weights")
+    if m.activation_dtype not in ACTIVATION_DTYPES:
+        raise ValueError(f"unknown activation dtype {m.activation_dtype!r}")
+    if m.activation_dtype != "float" and m.variant == "naive":
+        raise ValueError("the naive variant keeps float activations only")
     if m.input_activation not in ("tanh", "identity"):
         raise ValueError(f"unknown input activation {m.input_activation!r}")
 
@@ -258,3 +282,19 @@ def render_bridge(m: CModel) -> str:
 def render_driver(m: CModel) -> str:
     """A stand-alone test program: reads T observations on stdin, writes actions on stdout."""
     return _ENV.get_template("driver.c.j2").render(_context(m))
+
+
+def render_size_main(m: CModel) -> str:
+    """A minimal firmware main for size measurement (see size_main.c.j2)."""
+    return _ENV.get_template("size_main.c.j2").render(_context(m))
+
+
+def render_firmware(m: CModel, observations: np.ndarray, rec_source: str = "") -> str:
+    """The replay firmware: ``observations`` (T, n_0) as a constant table, one step each."""
+    obs = np.asarray(observations, dtype=np.float64)
+    if obs.ndim != 2 or obs.shape[1] != int(m.sizes[0]) or obs.shape[0] < 1:
+        raise ValueError(f"observations must be (T >= 1, {m.sizes[0]}), got {obs.shape}")
+    ctx = _context(m)
+    ctx.update(t_len=int(obs.shape[0]), rec_body=_carray(obs, m.dtype, per_line=4),
+               rec_source=rec_source)
+    return _ENV.get_template("firmware.c.j2").render(ctx)

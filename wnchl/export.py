@@ -18,7 +18,7 @@ import numpy as np
 
 import wnchl
 from wnchl.codegen.build import OPT, STRICT, BuildError, build, object_sizes
-from wnchl.codegen.generate import MODELS, CModel, CSources, generate, layout
+from wnchl.codegen.generate import ACTIVATION_DTYPES, MODELS, CModel, CSources, generate, layout
 from wnchl.errors import WnchlError
 from wnchl.models.nchl import initial_weights
 from wnchl.nets import COLUMNS
@@ -68,6 +68,7 @@ def to_cmodel(
     model: str | None = None,
     mw: int | None = None,
     variant: str = "lowrank",
+    activation_dtype: str = "float",
 ) -> CModel:
     """Validate ``policy`` (optionally converted to ``model`` / ``mw``) for export.
 
@@ -78,8 +79,15 @@ def to_cmodel(
         model: convert first (``"wnchl"`` ↔ ``"nchl"``, same rules), or None.
         mw: window length for a WNcHL export (overrides the policy's).
         variant: ``"lowrank"`` (the export) or ``"naive"`` (WNcHL benchmark baseline).
+        activation_dtype: stored activations ``"float"``, ``"int16"`` (Q15) or ``"int8"``
+            (Q7); the Python twin is ``policy.controller(activation_dtype=...)``.
     """
     check_name(name)
+    if activation_dtype not in ACTIVATION_DTYPES:
+        raise ExportError(f"activation dtype must be one of {', '.join(ACTIVATION_DTYPES)}, "
+                          f"got {activation_dtype!r}")
+    if activation_dtype != "float" and variant == "naive":
+        raise ExportError("the naive variant keeps float activations only")
     if dtype not in DTYPES:
         raise ExportError(f"dtype must be one of {', '.join(DTYPES)}, got {dtype!r}")
     if getattr(policy, "model", None) not in MODELS:
@@ -133,6 +141,7 @@ def to_cmodel(
         variant=variant,
         source=source,
         version=wnchl.__version__,
+        activation_dtype=activation_dtype,
     )
 
 
@@ -175,6 +184,7 @@ class MemoryReport:
     host_data: int | None
     host_bss: int | None
     note: str = ""
+    activation_dtype: str = "float"
 
     def as_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -183,9 +193,11 @@ class MemoryReport:
 
     def to_text(self) -> str:
         kb = 1000.0
+        adt = self.activation_dtype
         lines = [
             f"memory report: {self.name} ({self.model}, {'-'.join(map(str, self.sizes))}, "
-            f"{self.dtype}{f', M_w = {self.mw}' if self.mw else ''})",
+            f"{self.dtype}{f', M_w = {self.mw}' if self.mw else ''}"
+            f"{f', activations {adt}' if adt != 'float' else ''})",
             f"  rules (const, flash) : {self.rule_values:>8} values = {self.rule_bytes:>9} B",
             f"  state (RAM, sizeof)  : {self.state_values:>8} values = "
             f"{self.state_bytes if self.state_bytes is not None else '?':>9} B"
@@ -255,7 +267,8 @@ def memory_report(cm: CModel, src: CSources | None = None, *, measure: bool = Tr
         window_values=lay.window_values,
         scratch_values=lay.scratch_values,
         weight_values=lay.weight_values,
-        state_bytes_expected=lay.state_bytes(bpv),
+        state_bytes_expected=lay.state_bytes(
+            bpv, act_bytes={"int8": 1, "int16": 2}.get(cm.activation_dtype)),
         state_bytes=state_bytes,
         stack_values=lay.stack_values,
         analytic_min_values=rule_min + plastic,
@@ -266,6 +279,7 @@ def memory_report(cm: CModel, src: CSources | None = None, *, measure: bool = Tr
         host_data=data,
         host_bss=bss,
         note=note,
+        activation_dtype=cm.activation_dtype,
     )
 
 
@@ -286,9 +300,11 @@ def export_policy(
     model: str | None = None,
     mw: int | None = None,
     measure: bool = True,
+    activation_dtype: str = "float",
 ) -> ExportResult:
     """Write the C export of ``policy`` into ``out_dir`` and return files + memory report."""
-    cm = to_cmodel(policy, name=name, dtype=dtype, model=model, mw=mw)
+    cm = to_cmodel(policy, name=name, dtype=dtype, model=model, mw=mw,
+                   activation_dtype=activation_dtype)
     src = generate(cm)
     out = Path(out_dir)
     if out.exists() and not out.is_dir():

@@ -122,7 +122,11 @@ class CController:
         self._act_c = ffi.from_buffer(f"{library.real}[]", self._act)
         n = sum(self.sizes)
         ptr = library.state_act(self._state)
-        self._all = np.frombuffer(ffi.buffer(ptr, n * self.dtype.itemsize), dtype=self.dtype)
+        # Stored activations: real_t, or Q7 / Q15 integers (int8 / int16 exports).
+        adt = getattr(cm, "activation_dtype", "float")
+        store = self.dtype if adt == "float" else np.dtype(adt)
+        self._act_scale = 1.0 if adt == "float" else 2.0 ** (8 * store.itemsize - 1)
+        self._all = np.frombuffer(ffi.buffer(ptr, n * store.itemsize), dtype=store)
         self._bounds = np.concatenate([[0], np.cumsum(self.sizes)])
         self.preactivations: list[np.ndarray | None] | None = None
         self.reset()
@@ -156,7 +160,9 @@ class CController:
         if not self._stepped:
             return []
         b = self._bounds
-        return [self._all[b[l] : b[l + 1]].copy() for l in range(len(self.sizes))]
+        vals = self._all if self._act_scale == 1.0 else (
+            self._all.astype(self.dtype) * self.dtype.type(1.0 / self._act_scale))
+        return [vals[b[l] : b[l + 1]].copy() for l in range(len(self.sizes))]
 
 
 def c_controller(

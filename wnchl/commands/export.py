@@ -3,6 +3,10 @@
 Output in DIR: NAME.h (sizes, state struct, API), NAME.c (rule table as static const,
 NAME_init, NAME_step), wnchl_math.h (runtime helpers), NAME.memory.json / .txt.
 ``--model wnchl --mw M`` converts an NcHL policy to WNcHL first (and back with nchl).
+``--target T`` (host, cortex-m4, cortex-m0plus, atmega328p, atmega2560) cross-compiles
+a minimal firmware, reports flash / RAM / stack from the toolchain (NAME.T.json) and
+fails when the controller does not fit the chip. ``--activation-dtype int8|int16``
+stores activations as Q7 / Q15. ``--arduino`` also writes an Arduino library DIR/NAME/.
 """
 
 from __future__ import annotations
@@ -23,6 +27,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--mw", type=int, help="window length M_w of a wnchl export")
     p.add_argument("--dtype", choices=("float32", "float64"), default="float32",
                    help="C real type (default float32)")
+    p.add_argument("--activation-dtype", choices=("float32", "float64", "int16", "int8"),
+                   help="stored activations: the real type (default) or Q15 / Q7")
+    p.add_argument("--target", help="cross-compile for a microcontroller and check the fit "
+                   "(host, cortex-m4, cortex-m0plus, atmega328p, atmega2560)")
+    p.add_argument("--arduino", action="store_true",
+                   help="also write an Arduino library layout in DIR/NAME/")
     p.add_argument("--no-measure", action="store_true",
                    help="do not compile on the host to measure sizeof / object sizes")
     p.set_defaults(func=run)
@@ -41,10 +51,38 @@ def run(args: argparse.Namespace) -> int:
 
     if args.mw is not None and args.mw < 1:
         raise WnchlError(f"--mw must be >= 1, got {args.mw}")
+    adt = args.activation_dtype
+    if adt in ("float32", "float64"):
+        if adt != args.dtype:
+            raise WnchlError(f"--activation-dtype {adt} differs from --dtype {args.dtype}")
+        adt = None
+    target = None
+    if args.target:
+        from wnchl.targets import check_cmodel, get_target
+
+        target = get_target(args.target)
     policy = wnchl.load_policy(policy_path(args.policy))
     res = export_policy(policy, args.out, name=args.name, dtype=args.dtype, model=args.model,
-                        mw=args.mw, measure=not args.no_measure)
+                        mw=args.mw, measure=not args.no_measure,
+                        activation_dtype=adt or "float")
     for p in res.paths:
         print(f"wrote {p}")
     print(res.memory.to_text())
+    if args.arduino:
+        from wnchl.targets import export_arduino
+
+        for p in export_arduino(res.cmodel, args.out):
+            print(f"wrote {p}")
+    if target is not None:
+        import json
+
+        from wnchl.targets import check_fit, measure
+
+        check_cmodel(res.cmodel, target)
+        ts = measure(res.cmodel, target)
+        pj = Path(args.out) / f"{args.name}.{target.name}.json"
+        pj.write_text(json.dumps(ts.as_dict(), indent=2) + "\n", encoding="utf-8")
+        print(f"wrote {pj}")
+        print(ts.to_text())
+        check_fit(ts)
     return 0

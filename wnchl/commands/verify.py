@@ -5,6 +5,12 @@ the C controller; reports max |Δaction|. Closed loop: the C controller alone dr
 the task; reports its fitness beside Python's. Tolerances: float64 lockstep <= 1e-9
 and fitness equal to 1e-6 relative; float32 lockstep <= 1e-4 (fitness reported).
 Exit code 1 when a tolerance fails.
+
+``--target T`` instead runs the export on an emulated microcontroller (simavr for AVR,
+qemu mps2 for Cortex-M): a recorded observation sequence from a Python episode of the
+task (``--max-steps``, default 200, fewer when the chip's flash is small) is replayed
+on the target and its actions are compared with the Python model's; reports the cost
+per step (cycles on simavr, instructions on qemu) and the stack high-water mark.
 """
 
 from __future__ import annotations
@@ -22,14 +28,18 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("policy", metavar="POLICY", help="policy file or run directory (best.policy)")
     p.add_argument("--task", help="task preset (default: the policy's task)")
     p.add_argument("--episodes", type=int, default=1, help="episodes K (default 1)")
-    p.add_argument("--dtype", choices=("float32", "float64"), default="float64",
-                   help="precision of both controllers (default float64)")
+    p.add_argument("--dtype", choices=("float32", "float64"), default=None,
+                   help="precision of both controllers (default float64; float32 with --target)")
     p.add_argument("--seed", type=int, default=0, help="first episode seed (default 0)")
     p.add_argument("--max-steps", type=int, help="episode length limit (default: the task's)")
     p.add_argument("--model", choices=("hl", "nchl", "wnchl"), help="convert the policy first")
     p.add_argument("--mw", type=int, help="window length M_w for --model wnchl")
     p.add_argument("--name", default="policy", help="C prefix of the export (default: policy)")
     p.add_argument("--json", metavar="FILE", help="also write the report as JSON")
+    p.add_argument("--target", help="run on an emulated microcontroller (host, cortex-m4, "
+                   "cortex-m0plus, atmega328p, atmega2560); default dtype float32")
+    p.add_argument("--activation-dtype", choices=("float", "int16", "int8"), default="float",
+                   help="stored activations of the --target export (default float)")
     p.set_defaults(func=run)
 
 
@@ -43,9 +53,38 @@ def run(args: argparse.Namespace) -> int:
     if args.max_steps is not None and args.max_steps < 1:
         raise WnchlError(f"--max-steps must be >= 1, got {args.max_steps}")
     policy = wnchl.load_policy(policy_path(args.policy))
-    rep = verify(policy, args.task, episodes=args.episodes, dtype=args.dtype, seed=args.seed,
-                 max_steps=args.max_steps, model=args.model, mw=args.mw, name=args.name)
+    if args.target:
+        return _run_target(args, policy)
+    rep = verify(policy, args.task, episodes=args.episodes, dtype=args.dtype or "float64",
+                 seed=args.seed, max_steps=args.max_steps, model=args.model, mw=args.mw,
+                 name=args.name)
     print(rep.to_text())
     if args.json:
         Path(args.json).write_text(json.dumps(rep.as_dict(), indent=2) + "\n")
     return 0 if rep.passed else 1
+
+
+def _run_target(args: argparse.Namespace, policy: object) -> int:
+    from wnchl.export import to_cmodel
+    from wnchl.targets import get_target, record_observations, replay_steps, verify_on_target
+
+    target = get_target(args.target)
+    dtype = args.dtype or "float32"
+    if args.model is not None or args.mw is not None:
+        policy = policy.with_model(args.model or policy.model, mw=args.mw)
+    task = args.task or getattr(policy, "task", None)
+    if task is None:
+        raise WnchlError("no task given and the policy names none (use --task)")
+    cm = to_cmodel(policy, name=args.name, dtype=dtype, activation_dtype=args.activation_dtype)
+    wanted = args.max_steps or 200
+    steps = replay_steps(cm, target, wanted)
+    if steps < wanted:
+        print(f"note: {target.name}'s flash holds {steps} of {wanted} recorded steps")
+    obs = record_observations(policy, task, steps=steps, seed=args.seed)
+    chk = verify_on_target(policy, target, observations=obs, name=args.name, dtype=dtype,
+                           activation_dtype=args.activation_dtype,
+                           rec_source=f"{task}, seed {args.seed}")
+    print(chk.to_text())
+    if args.json:
+        Path(args.json).write_text(json.dumps(chk.as_dict(), indent=2, default=float) + "\n")
+    return 0 if chk.passed else 1
