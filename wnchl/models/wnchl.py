@@ -22,6 +22,8 @@ from wnchl.models.base import U_VARYING, V_VARYING, PlasticBase, role_coefficien
 
 
 class WNcHL(PlasticBase):
+    """Weightless NcHL with a window of ``mw`` past activation vectors (MODELS.md)."""
+
     model = "wnchl"
 
     def __init__(
@@ -42,84 +44,96 @@ class WNcHL(PlasticBase):
         if int(mw) != mw or mw < 1:
             raise WnchlError(f"WNcHL needs a window M_w >= 1, got {mw!r}")
         self.mw = int(mw)
-        p = self.population
-        # Per layer: the activation-dependent factors (P, 4, n) and the constant rows.
-        self._up, self._uc, self._vq, self._vc = [], [], [], []
-        # Slot k owns rows 8k..8k+7 of both caches, so filling a slot is a contiguous write.
-        self._ut: list[np.ndarray] = []  # per layer (P, 8·M_w, n_in): ½Uᵀ of every slot
-        self._vt: list[np.ndarray] = []  # per layer (P, 8·M_w, n_out): Vᵀ of every slot
-        for l in range(1, self.net.n_layers + 1):
-            kp, k0, lq, l0 = (np.ascontiguousarray(c.transpose(0, 2, 1))
-                              for c in role_coefficients(self.rules, self.net, l))
-            self._up.append(0.5 * kp[:, U_VARYING])
-            self._uc.append(0.5 * k0)
-            self._vq.append(np.ascontiguousarray(lq[:, V_VARYING]))
-            self._vc.append(l0)
-            n_in, n_out = self.net.sizes[l - 1], self.net.sizes[l]
-            self._ut.append(np.zeros((p, 8 * self.mw, n_in), dtype=self.dtype))
-            self._vt.append(np.zeros((p, 8 * self.mw, n_out), dtype=self.dtype))
-        # The window itself: window[:, slot] = all N activations of one past step.
-        self.window = np.zeros((p, self.mw, self.net.n_neurons), dtype=self.dtype)
-        # 2-D views of controller 0, for the single-controller fast path.
-        self._one = [
-            (self._ut[l][0], self._vt[l][0], self._up[l][0], self._vq[l][0],
-             self._uc[l][0], self._vc[l][0])
-            for l in range(self.net.n_layers)
+        p, net = self.population, self.net
+        n0, n_last = net.sizes[0], net.sizes[-1]
+        self._n_pre = net.n_neurons - n_last  # neurons that are pre-synaptic somewhere
+        # Network-wide caches: column c of UT is pre neuron c, column c of VT is post neuron
+        # n_0 + c, so one multiply fills a window slot for every layer at once. Slot k owns
+        # rows 8k..8k+7: ½Uᵀ in UT (P, 8·M_w, N - n_L) and Vᵀ in VT (P, 8·M_w, N - n_0).
+        coefs = [tuple(np.ascontiguousarray(c.transpose(0, 2, 1))
+                       for c in role_coefficients(self.rules, net, l))
+                 for l in range(1, net.n_layers + 1)]
+        self._up = np.concatenate([0.5 * c[0][:, U_VARYING] for c in coefs], axis=2)
+        self._uc = np.concatenate([0.5 * c[1] for c in coefs], axis=2)
+        self._vq = np.concatenate([c[2][:, V_VARYING] for c in coefs], axis=2)
+        self._vc = np.concatenate([c[3] for c in coefs], axis=2)
+        self._UT = np.zeros((p, 8 * self.mw, net.n_neurons - n_last), dtype=self.dtype)
+        self._VT = np.zeros((p, 8 * self.mw, net.n_neurons - n0), dtype=self.dtype)
+        off = net.neuron_offsets
+        self._layers = [  # per weight layer: (pre columns of UT, post columns of VT, neurons)
+            (slice(off[l - 1], off[l]), slice(off[l] - n0, off[l + 1] - n0), net.layer_slice(l))
+            for l in range(1, net.n_layers + 1)
         ]
+        # The window: window[:, slot] = all N activations of one past step. The current
+        # step is computed straight into the slot it will occupy (the oldest one, whose
+        # contents no longer count once its U/V blocks are replaced after the forward pass).
+        self.window = np.zeros((p, self.mw, net.n_neurons), dtype=self.dtype)
         self.reset()
 
     def reset(self) -> None:
         self.window[...] = 0
-        for ut, vt in zip(self._ut, self._vt, strict=True):
-            ut[...] = 0
-            vt[...] = 0
+        self._UT[...] = 0
+        self._VT[...] = 0
         self.filled = 0  # K = min(t, M_w): only steps that happened count
         self.head = 0  # next slot to overwrite (the sum over slots is order-free)
-        self._acts, self._pre = [], []
+        self._last = None
+        self._pre = []
+
+    @property
+    def activations(self) -> list[np.ndarray]:
+        """Post-activations of every layer at the last step (copies; layer 0 = φ(obs))."""
+        if self._last is None:
+            return []
+        a = self.window[:, self._last].copy()
+        if not self.batched:
+            a = a[0]
+        return [a[..., self.net.layer_slice(l)] for l in range(self.net.n_layers + 1)]
 
     def _has_single_path(self) -> bool:
         return True
 
     def _step1(self, a0: np.ndarray) -> np.ndarray:
-        acts = [a0]
+        k = self.head
+        a = self.window[0, k]
+        a[: self.n_in] = a0
+        ut, vt = self._UT[0], self._VT[0]
         pres: list[np.ndarray | None] = [None]
-        for ut, vt, *_ in self._one:
-            z = (ut @ acts[-1]) @ vt
+        for pre, post, cur in self._layers:
+            z = (ut[:, pre] @ a[pre]) @ vt[:, post]
             pres.append(z)
-            acts.append(self._act(z))
-        r = 8 * self.head
-        first_use = self.filled < self.mw
-        for l, (ut, vt, up, vq, uc, vc) in enumerate(self._one):
-            if first_use:
-                ut[r : r + 8] = uc
-                vt[r : r + 8] = vc
-            np.multiply(acts[l], up, out=ut[r : r + 4])
-            np.multiply(acts[l + 1], vq, out=vt[r + 2 : r + 6])
-        np.concatenate(acts, out=self.window[0, self.head])
-        self.head = (self.head + 1) % self.mw
-        self.filled = min(self.filled + 1, self.mw)
-        self._acts, self._pre = acts, pres
-        return acts[-1]
+            self._act_into(z, a[cur])
+        self._insert(k)
+        self._pre = pres
+        return a[self.net.layer_slice(self.net.n_layers)].copy()
 
     def _step(self, a0: np.ndarray) -> np.ndarray:
-        acts = [a0]
-        pres: list[np.ndarray | None] = [None]
-        for ut, vt in zip(self._ut, self._vt, strict=True):
-            s = np.matmul(ut, acts[-1][:, :, None])  # (P, 8·M_w, 1): x·U_k for every slot
-            z = np.matmul(s.transpose(0, 2, 1), vt)[:, 0, :]
-            pres.append(z)
-            acts.append(self._act(z))
-        # aᵗ enters the window: overwrite the oldest slot and its U/V blocks.
         k = self.head
-        for l, (ut, vt) in enumerate(zip(self._ut, self._vt, strict=True)):
-            ub, vb = ut[:, 8 * k : 8 * k + 8], vt[:, 8 * k : 8 * k + 8]
-            if self.filled < self.mw:  # first use of this slot: its constant rows
-                ub[...] = self._uc[l]
-                vb[...] = self._vc[l]
-            np.multiply(acts[l][:, None, :], self._up[l], out=ub[:, U_VARYING])
-            np.multiply(acts[l + 1][:, None, :], self._vq[l], out=vb[:, V_VARYING])
-        np.concatenate(acts, axis=1, out=self.window[:, k])
+        a = self.window[:, k]
+        a[:, : self.n_in] = a0
+        pres: list[np.ndarray | None] = [None]
+        for pre, post, cur in self._layers:
+            s = np.matmul(self._UT[:, :, pre], a[:, pre, None])  # (P, 8·M_w, 1): x·U_k
+            z = np.matmul(s.transpose(0, 2, 1), self._VT[:, :, post])[:, 0, :]
+            pres.append(z)
+            self._act_into(z, a[:, cur])
+        self._insert(k)
+        self._pre = pres
+        return a[:, self.net.layer_slice(self.net.n_layers)].copy()
+
+    def _act_into(self, z: np.ndarray, out: np.ndarray) -> None:
+        np.tanh(z, out=out)
+        if self.activation_dtype != "float":
+            out[...] = self._act(z)
+
+    def _insert(self, k: int) -> None:
+        """aᵗ (already in slot k) replaces the oldest step: refill slot k's U/V blocks."""
+        a = self.window[:, k]
+        ub, vb = self._UT[:, 8 * k : 8 * k + 8], self._VT[:, 8 * k : 8 * k + 8]
+        if self.filled < self.mw:  # first use of this slot: its constant rows
+            ub[...] = self._uc
+            vb[...] = self._vc
+        np.multiply(a[:, None, : self._n_pre], self._up, out=ub[:, U_VARYING])
+        np.multiply(a[:, None, self.n_in :], self._vq, out=vb[:, V_VARYING])
+        self._last = k
         self.head = (k + 1) % self.mw
         self.filled = min(self.filled + 1, self.mw)
-        self._acts, self._pre = acts, pres
-        return acts[-1]
