@@ -68,6 +68,18 @@ class WNcHL(PlasticBase):
         # step is computed straight into the slot it will occupy (the oldest one, whose
         # contents no longer count once its U/V blocks are replaced after the forward pass).
         self.window = np.zeros((p, self.mw, net.n_neurons), dtype=self.dtype)
+        # Single-controller fast path: every view it needs, made once per window slot.
+        ut, vt = self._UT[0], self._VT[0]
+        self._views1 = []
+        for k in range(self.mw):
+            a = self.window[0, k]
+            self._views1.append((
+                a,
+                [(ut[:, pre], a[pre], vt[:, post], a[cur]) for pre, post, cur in self._layers],
+                a[net.layer_slice(net.n_layers)],
+                (ut[8 * k : 8 * k + 4], a[: self._n_pre], self._up[0]),
+                (vt[8 * k + 2 : 8 * k + 6], a[n0:], self._vq[0]),
+            ))
         self.reset()
 
     def reset(self) -> None:
@@ -94,17 +106,26 @@ class WNcHL(PlasticBase):
 
     def _step1(self, a0: np.ndarray) -> np.ndarray:
         k = self.head
-        a = self.window[0, k]
+        a, layers, out, (ub, pre, up), (vb, post, vq) = self._views1[k]
         a[: self.n_in] = a0
-        ut, vt = self._UT[0], self._VT[0]
         pres: list[np.ndarray | None] = [None]
-        for pre, post, cur in self._layers:
-            z = (ut[:, pre] @ a[pre]) @ vt[:, post]
+        quantized = self.activation_dtype != "float"
+        for ut, x, vt, y in layers:
+            z = (ut @ x) @ vt
             pres.append(z)
-            self._act_into(z, a[cur])
-        self._insert(k)
+            np.tanh(z, out=y)
+            if quantized:
+                y[...] = self._act(z)
+        if self.filled < self.mw:  # first use of this slot: its constant rows
+            self._UT[0, 8 * k : 8 * k + 8] = self._uc[0]
+            self._VT[0, 8 * k : 8 * k + 8] = self._vc[0]
+        np.multiply(pre, up, out=ub)
+        np.multiply(post, vq, out=vb)
+        self._last = k
+        self.head = (k + 1) % self.mw
+        self.filled = min(self.filled + 1, self.mw)
         self._pre = pres
-        return a[self.net.layer_slice(self.net.n_layers)].copy()
+        return out.copy()
 
     def _step(self, a0: np.ndarray) -> np.ndarray:
         k = self.head
