@@ -6,8 +6,8 @@ STAMP := $(VENV)/.installed
 
 .PHONY: test lint bench demo clean
 
-$(STAMP): pyproject.toml
-	test -x $(BIN)/python || $(PY) -m venv $(VENV)
+$(STAMP): pyproject.toml setup.py
+	test -x $(BIN)/pip || $(PY) -m venv --clear $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q -e ".[test,gym,plot,ray]"
 	touch $(STAMP)

@@ -25,13 +25,23 @@ def _plain_forward(weights: list[np.ndarray]):
     return f
 
 
-def _naive_wnchl_step(ctrl) -> None:
-    """WNcHL with the weights rebuilt from the window (dense 2ΔW = U Vᵀ per slot)."""
+def _naive_wnchl(ctrl):
+    """WNcHL with the weights rebuilt from the window (dense 2ΔW = U Vᵀ per slot).
+
+    The rule-dependent factors are computed once, outside the step, as any real
+    implementation would; the step rebuilds every weight from the window.
+    """
+    net = ctrl.net
+    coefs = [role_coefficients(ctrl.rules, net, l) for l in range(1, net.n_layers + 1)]
+    return lambda: _naive_wnchl_step(ctrl, coefs)
+
+
+def _naive_wnchl_step(ctrl, coefs) -> None:
     net = ctrl.net
     win = ctrl.window[0, : ctrl.filled]
     a = np.tanh(np.zeros(net.sizes[0]))
     for l in range(1, net.n_layers + 1):
-        kp, k0, lq, l0 = role_coefficients(ctrl.rules, net, l)
+        kp, k0, lq, l0 = coefs[l - 1]
         w = np.zeros((net.sizes[l - 1], net.sizes[l]))
         for k in range(win.shape[0]):
             u = win[k, net.layer_slice(l - 1)][:, None] * kp[0] + k0[0]
@@ -73,12 +83,13 @@ def run() -> list[Row]:
     wn.step(obs)  # window full
     # Interleaved rounds, ratios per round: a load change on this shared machine hits
     # numerator and denominator alike. Medians over rounds.
+    naive_step = _naive_wnchl(wn)
     rounds = {"plain": [], "nchl": [], "wnchl": [], "naive": []}
     for _ in range(7):
         rounds["plain"].append(median_time(lambda: plain(obs), repeat=3))
         rounds["nchl"].append(median_time(lambda: nchl.step(obs), repeat=3))
         rounds["wnchl"].append(median_time(lambda: wn.step(obs), repeat=3))
-        rounds["naive"].append(median_time(lambda: _naive_wnchl_step(wn), repeat=3))
+        rounds["naive"].append(median_time(naive_step, repeat=3))
     t = {k: np.array(v) for k, v in rounds.items()}
     t_plain = float(np.median(t["plain"]))
     r_nchl = float(np.median(t["nchl"] / t["plain"]))

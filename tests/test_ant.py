@@ -147,25 +147,25 @@ def test_bad_inputs_raise(env):
 
 
 def _naive_early_stop(progress: list[float]) -> int | None:
-    """Step (1-based) at which the rule fires, by its plain-words definition."""
-    for t in range(1, len(progress) + 1):
-        if t <= 200:
-            continue
-        run = 0
-        for k in range(t, 200, -1):  # consecutive negatives ending at t, counted after step 200
-            if progress[k - 1] < 0:
-                run += 1
-            else:
-                break
-        if run > 30:
-            return t
+    """Steps taken when the rule fires: the reference loop (ndr09/NCHL task.py) verbatim.
+
+    ``t`` counts from 0 and is incremented after the check, as there.
+    """
+    neg_count = 0
+    t = 0
+    for rew in progress:
+        if t > 200:
+            neg_count = neg_count + 1 if rew < 0.0 else 0
+            if neg_count > 30:
+                return t + 1
+        t += 1
     return None
 
 
 @pytest.mark.parametrize(
     "progress",
     [
-        [-1.0] * 400,  # negative from the start: steps before 201 do not count
+        [-1.0] * 400,  # negative from the start: the first 201 steps do not count
         [1.0] * 210 + [-1.0] * 30 + [0.0] + [-1.0] * 31 + [1.0] * 50,  # zero breaks the run
         [1.0] * 250 + [-0.5] * 30 + [1.0] * 100,  # exactly 30: never stops
         list(np.random.default_rng(0).normal(-0.8, 1.0, 1000)),
@@ -186,8 +186,12 @@ def test_early_stop_rule(progress):
     assert fit.extras()["steps"] == n
 
 
-def test_early_stop_fires_at_231_at_the_earliest():
-    assert _naive_early_stop([-1.0] * 400) == 231
+def test_early_stop_fires_after_232_steps_at_the_earliest():
+    assert _naive_early_stop([-1.0] * 400) == 232
+    fit = AntFitness()
+    fit.start({})
+    stops = [fit.update(0.0, {"progress": -1.0}) for _ in range(232)]
+    assert stops[-1] and not any(stops[:-1])
 
 
 def test_pairwise_sum_equals_numpy():
@@ -251,7 +255,7 @@ def test_render_command(tmp_path, capsys):
     bare = tmp_path / "bare.policy"
     wnchl.make_policy("nchl", sizes, rules, eta=0.01).save(bare)
     assert main(["render", str(bare), "--out", str(out)]) == 2
-    assert "names no task" in capsys.readouterr().err
+    assert "does not record its task" in capsys.readouterr().err
     assert main(["render", str(path), "--out", str(out), "--task", "gym:Pendulum-v1"]) == 2
     assert "no renderer" in capsys.readouterr().err
     assert main(["render", str(path), "--out", str(tmp_path / "x.png")]) == 2

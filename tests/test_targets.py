@@ -6,6 +6,7 @@ Debian packages when it is missing (CI installs them, see .ci/run).
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 
@@ -33,6 +34,8 @@ def need(name: str) -> T.Target:
     try:
         T.require(tg)
     except T.TargetError as exc:
+        if os.environ.get("WNCHL_REQUIRE_TOOLCHAINS") == "1":  # set by .ci/run
+            pytest.fail(f"toolchain required in CI: {exc}")
         pytest.skip(str(exc))
     return tg
 

@@ -171,7 +171,7 @@ def test_cli_train_eval_plot_end_to_end(tmp_path: Path, capsys) -> None:
     assert main(["eval", str(run), "--episodes", "3", "--json", str(tmp_path / "s.json")]) == 0
     scores = json.loads((tmp_path / "s.json").read_text())
     pol = wnchl.load_policy(run / "best.policy")
-    task = wnchl.make_task("toy-target")
+    task = wnchl.make_task("toy-target", steps=5)  # the trained task options
     want = [wnchl.rollout(pol, task, seed=s) for s in scores["seeds"]]
     assert scores["scores"] == want and "wnchl (mw=2): mean" in capsys.readouterr().out
     assert main(["eval", str(run), "--episodes", "2", "--model", "wnchl", "--mw", "4"]) == 0

@@ -54,6 +54,10 @@ def main(argv: list[str] | None = None) -> int:
     except WnchlError as exc:
         print(f"wnchl {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # an unwritable --out, a full disk, a missing directory...
+        where = f": {exc.filename}" if exc.filename else ""
+        print(f"wnchl {args.command}: error: {exc.strerror or exc}{where}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print(f"wnchl {args.command}: interrupted", file=sys.stderr)
         return 130

@@ -24,7 +24,7 @@ import numpy as np
 from wnchl.errors import WnchlError
 
 
-def export_and_verify(policy_path: Path, task_name: str, out_dir: Path) -> None:
+def export_and_verify(policy_path: Path, task_name: str, out_dir: Path) -> bool:
     """HOOK for the codegen / verify step of the demo (owned by the codegen engineer).
 
     Called by :func:`main` only when ``wnchl.verify`` is importable. It delegates to
@@ -37,8 +37,8 @@ def export_and_verify(policy_path: Path, task_name: str, out_dir: Path) -> None:
     step = getattr(verify, "demo_export_and_verify", None)
     if step is None:
         print("(wnchl.verify has no demo_export_and_verify yet: export/verify skipped)")
-        return
-    step(policy_path, task_name, out_dir)
+        return True
+    return bool(step(policy_path, task_name, out_dir))
     # -------------------------------------------------------------------------------------
 
 
@@ -106,7 +106,9 @@ def main(argv: list[str] | None = None) -> int:
           f"total {time.perf_counter() - t0:.0f} s")
 
     if importlib.util.find_spec("wnchl.verify") is not None:
-        export_and_verify(policy_path, args.task, out)
+        if not export_and_verify(policy_path, args.task, out):
+            print("demo: verification FAILED (see above)", file=sys.stderr)
+            return 1
     return 0
 
 

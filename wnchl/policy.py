@@ -230,20 +230,25 @@ def load_policy(path: str | os.PathLike) -> Policy:
         kind = "truncated or corrupt" if zipped else "not a wnchl policy file"
         raise PolicyFileError(f"{path}: {kind} ({type(exc).__name__})") from None
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
-        raise PolicyFileError(f"{path}: not a wnchl policy file (format {meta.get('format')!r})")
+        fmt = meta.get("format") if isinstance(meta, dict) else type(meta).__name__
+        raise PolicyFileError(f"{path}: not a wnchl policy file (format {fmt!r})")
     version = meta.get("version")
-    if not isinstance(version, int) or version > VERSION:
+    if not isinstance(version, int) or version < 1:
+        raise PolicyFileError(f"{path}: inconsistent policy file (version {version!r})")
+    if version > VERSION:
         raise PolicyFileError(
             f"{path}: policy file version {version} is newer than this wnchl supports "
             f"({VERSION}); upgrade wnchl"
         )
+    if not isinstance(meta.get("meta") or {}, dict):
+        raise PolicyFileError(f"{path}: inconsistent policy file (meta is not a mapping)")
     try:
         return make_policy(
             meta["model"], meta["sizes"], rules, mw=meta.get("mw"), eta=meta.get("eta"),
             input_activation=meta.get("input_activation", "tanh"), w0=meta.get("w0", "zeros"),
             seed=meta.get("seed", 0), task=meta.get("task"), meta=meta.get("meta") or {},
         )
-    except (WnchlError, KeyError) as exc:
+    except (WnchlError, KeyError, TypeError, ValueError) as exc:
         raise PolicyFileError(f"{path}: inconsistent policy file ({exc})") from None
 
 

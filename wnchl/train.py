@@ -179,6 +179,7 @@ def validate(cfg: TrainConfig) -> None:
     need(cfg.backend in BACKENDS, f"backend must be one of {', '.join(BACKENDS)}, "
          f"got {cfg.backend!r}")
     need(cfg.gens >= 1, f"gens must be >= 1, got {cfg.gens}")
+    need(cfg.seed >= 0, f"seed must be >= 0, got {cfg.seed}")
     need(cfg.episodes >= 1, f"episodes must be >= 1, got {cfg.episodes}")
     need(cfg.workers >= 1, f"workers must be >= 1, got {cfg.workers}")
     need(cfg.checkpoint_every >= 1, f"checkpoint_every must be >= 1, got {cfg.checkpoint_every}")
@@ -434,7 +435,8 @@ def _save_best(run_dir: Path, book: dict[str, Any], pkw: dict[str, Any], cfg: Tr
 
     pol = wnchl.policy_from_genome(book["best_genome"], **pkw)
     meta = {"fitness": book["best_fitness"], "generation": book["best_generation"],
-            "es": cfg.es, "episodes": cfg.episodes, "train_seed": cfg.seed}
+            "es": cfg.es, "episodes": cfg.episodes, "train_seed": cfg.seed,
+            "task_kwargs": dict(cfg.task_kwargs)}
     dataclasses.replace(pol, meta=meta).save(run_dir / BEST)
 
 
@@ -450,6 +452,8 @@ def resume(
     ck = load_checkpoint(run_dir)
     values = dict(ck["config"])
     for k, v in (overrides or {}).items():
+        if k == "out" and Path(v).resolve() != Path(run_dir).resolve():
+            raise ConfigError(f"--resume continues in {run_dir}; drop --out {v}")
         if k not in EXECUTION_KEYS and k != "gens" and v != values.get(k):
             raise ConfigError(f"cannot change {k!r} when resuming (it would change the results)")
         values[k] = v

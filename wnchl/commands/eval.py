@@ -60,12 +60,22 @@ def load_agent(spec: str, task_name: str | None) -> tuple[Any, str]:
 
 def run(args: argparse.Namespace) -> int:
     from wnchl.evaluate import eval_seeds, evaluate_policy
-    from wnchl.tasks.base import make_task
+    from wnchl.tasks.base import make_task, task_for_policy
 
     if args.episodes < 1:
         raise WnchlError(f"--episodes must be >= 1, got {args.episodes}")
     if args.workers < 1:
         raise WnchlError(f"--workers must be >= 1, got {args.workers}")
+    if args.seed < 0:
+        raise WnchlError(f"--seed must be >= 0, got {args.seed}")
+    if args.max_steps is not None and args.max_steps < 1:
+        raise WnchlError(f"--max-steps must be >= 1, got {args.max_steps}")
+    if args.model == "wnchl" and args.mw is None:
+        raise WnchlError("--model wnchl needs --mw M (the window length)")
+    if args.model not in (None, "wnchl") and args.mw is not None:
+        raise WnchlError(f"--mw goes with --model wnchl, not {args.model}")
+    if args.json and not Path(args.json).resolve().parent.is_dir():
+        raise WnchlError(f"--json: directory {str(Path(args.json).parent)!r} does not exist")
     agent, task_name = load_agent(args.policy, args.task)
     if args.model is not None:
         if not hasattr(agent, "with_model"):
@@ -73,10 +83,7 @@ def run(args: argparse.Namespace) -> int:
         agent = agent.with_model(args.model, mw=args.mw)
     elif args.mw is not None:
         raise WnchlError("--mw goes with --model wnchl")
-    task = make_task(task_name)
-    if hasattr(agent, "sizes") and tuple(agent.sizes) != tuple(task.sizes):
-        raise WnchlError(f"policy sizes {tuple(agent.sizes)} do not fit task {task_name} "
-                         f"(sizes {tuple(task.sizes)})")
+    task = task_for_policy(agent, task_name) if hasattr(agent, "sizes") else make_task(task_name)
     seeds = eval_seeds(args.seed, args.episodes)
     scores = evaluate_policy(agent, task, seeds, workers=args.workers,
                              max_steps=args.max_steps, progress=True)

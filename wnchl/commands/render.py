@@ -28,7 +28,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         description="Run POLICY on its task and write an animated GIF, without a display.",
     )
     p.add_argument("policy", help="policy file (written by wnchl train / Policy.save)")
-    p.add_argument("--out", required=True, help="output GIF path, e.g. ant.gif")
+    p.add_argument("--out", required=True,
+                   help="output GIF, e.g. ant.gif (VSR tasks: also .png for the last frame)")
     p.add_argument("--task", help="task name (default: the task recorded in the policy file)")
     p.add_argument("--seconds", type=float, default=5.0,
                    help="simulated seconds to draw (default 5)")
@@ -49,23 +50,22 @@ def run(args: argparse.Namespace) -> int:
     import wnchl
 
     out = Path(args.out)
-    if out.suffix.lower() != ".gif":
-        raise WnchlError(f"render: --out must be a .gif file, got {args.out!r}")
+    if out.suffix.lower() not in (".gif", ".png"):
+        raise WnchlError(f"render: --out must be a .gif (or, for VSR, .png) file, "
+                         f"got {args.out!r}")
     if not out.parent.exists():
         raise WnchlError(f"render: directory {str(out.parent)!r} does not exist")
     if not args.seconds > 0:
         raise WnchlError(f"render: --seconds must be positive, got {args.seconds}")
-    policy = wnchl.load_policy(args.policy)
-    task_name = args.task or getattr(policy, "task", None)
-    if not task_name:
-        raise WnchlError("render: the policy file names no task; pass --task")
+    from wnchl.commands.eval import load_agent
+    from wnchl.tasks.base import task_for_policy
+
+    policy, task_name = load_agent(args.policy, args.task)  # a file, a run dir or a baseline
     module = importlib.import_module(renderer_for(task_name))
-    task = wnchl.make_task(task_name)
-    if tuple(policy.sizes) != tuple(task.sizes):
-        raise WnchlError(
-            f"render: policy sizes {'-'.join(map(str, policy.sizes))} do not fit task "
-            f"{task_name} ({'-'.join(map(str, task.sizes))})"
-        )
+    if out.suffix.lower() == ".png" and not task_name.startswith("vsr"):
+        raise WnchlError(f"render: {task_name} renders to .gif only, got {args.out!r}")
+    task = (task_for_policy(policy, task_name) if hasattr(policy, "sizes")
+            else wnchl.make_task(task_name))
     frames = module.render_policy(policy, task, out, seconds=args.seconds, seed=args.seed)
     print(f"wrote {out} ({frames} frames)" if isinstance(frames, int) else f"wrote {out}")
     return 0

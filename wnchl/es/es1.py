@@ -14,6 +14,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from wnchl.errors import ConfigError
 from wnchl.es.base import (
     STREAM_INIT,
     STREAM_NOISE,
@@ -56,7 +57,7 @@ class ES1:
         self.sigma = positive("sigma", sigma)
         self.parents = max(1, self.popsize // 4) if parents is None else int(parents)
         if not 1 <= self.parents <= self.popsize:
-            raise ValueError(f"parents must be in [1, popsize], got {parents}")
+            raise ConfigError(f"parents must be in [1, pop = {self.popsize}], got {parents}")
         self.init_range = positive("init_range", init_range)
 
     def init(self, seed: int, dim: int) -> ES1State:

@@ -85,6 +85,8 @@ class NcHL(PlasticBase):
             for w in self._w0
         ]
         self._gemm = blas.sgemm if self.dtype == np.float32 else blas.dgemm
+        # In-place gemm needs Fortran-contiguous W slices; scipy would silently copy otherwise.
+        assert all(w[0].flags.f_contiguous for w in self._w)
         self._dwt = [
             np.empty((p, w.shape[1], w.shape[0]), dtype=self.dtype) if small else None
             for w, small in zip(self._w0, self._small, strict=True)
@@ -134,7 +136,8 @@ class NcHL(PlasticBase):
                 continue
             ut, vt = self._ut[l][:, :k], self._vt[l][:, :k]
             for i in range(self.population):
-                # W_i ← ½U Vᵀ + W_i. ut[i].T and vt[i].T are Fortran views: no copies.
+                # W_i ← ½U Vᵀ + W_i. ut[i].T and vt[i].T are Fortran views: no copies, and
+                # gemm writes into w[i] only because it is Fortran-contiguous (checked once).
                 gemm(1.0, ut[i].T, vt[i].T, beta=1.0, c=w[i], trans_b=True, overwrite_c=True)
         self._pending = 0
 

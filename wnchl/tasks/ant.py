@@ -368,9 +368,11 @@ class AntEnv:
 class AntFitness:
     """The paper's Ant fitness: sum of the progress term, with the reference early stop.
 
-    Early stop: from step 201 on (steps counted from 1), each step with negative
-    progress increments a counter and any other step zeroes it; the episode
-    ends once the counter exceeds 30 (so the earliest stop is step 231).
+    Early stop, as the reference code (ndr09/NCHL ``task.py``) writes it: with t the
+    0-based index of the step just taken, once ``t > 200`` each step with negative
+    progress increments a counter and any other step zeroes it; the episode ends
+    once the counter exceeds 30. So counting starts at the 202nd step and the
+    earliest stop is after 232 steps.
     ``extras`` reports the env's own return, the distance walked along x and
     the step count.
     """
@@ -394,7 +396,7 @@ class AntFitness:
         self._return += float(reward)
         self._t += 1
         self._x = info.get("x", self._x)
-        if self._t > self.after:
+        if self._t - 1 > self.after:  # the reference's 0-based t
             self._neg = self._neg + 1 if progress < 0.0 else 0
             return self._neg > self.patience
         return False

@@ -143,6 +143,28 @@ def _load_builtin_tasks() -> None:
                 raise
 
 
+def task_for_policy(policy: Any, name: str | None = None) -> Task:
+    """The task a policy runs on: ``name``, or the one it was trained for.
+
+    When the task is the policy's own, the task options it was trained with
+    (``policy.meta["task_kwargs"]``, e.g. a gym task's ``hidden``) are reused, so
+    the rebuilt task has the policy's layer sizes.
+    """
+    name = name or getattr(policy, "task", None)
+    if not name:
+        raise WnchlError("the policy does not record its task; pass --task")
+    kwargs: dict[str, Any] = {}
+    meta = getattr(policy, "meta", None) or {}
+    if name == getattr(policy, "task", None) and isinstance(meta.get("task_kwargs"), dict):
+        kwargs = dict(meta["task_kwargs"])
+    task = make_task(name, **kwargs)
+    sizes = tuple(getattr(policy, "sizes", task.sizes))
+    if sizes != tuple(task.sizes):
+        raise WnchlError(f"policy sizes {'-'.join(map(str, sizes))} do not fit task {name} "
+                         f"({'-'.join(map(str, task.sizes))})")
+    return task
+
+
 def task_names() -> list[str]:
     """Every registered exact task name, sorted (prefix families are listed as 'prefix*')."""
     _load_builtin_tasks()
@@ -155,10 +177,16 @@ def make_task(name: str, **kwargs: Any) -> Task:
     E.g. ``make_task("ant-medium")`` or ``make_task("gym:Pendulum-v1", hidden=16)``.
     """
     _load_builtin_tasks()
-    if name in _EXACT:
-        return _EXACT[name](name, **kwargs)
-    for prefix, factory in _PREFIX.items():
-        if name.startswith(prefix):
+    factory = _EXACT.get(name)
+    if factory is None:
+        factory = next((f for p, f in _PREFIX.items() if name.startswith(p)), None)
+    if factory is not None:
+        try:
             return factory(name, **kwargs)
+        except TypeError as exc:  # a task option this task does not have
+            if "unexpected keyword argument" not in str(exc):
+                raise
+            bad = str(exc).rsplit("argument", 1)[-1].strip()
+            raise WnchlError(f"task {name} has no option {bad}") from None
     known = ", ".join(task_names()) or "none"
     raise WnchlError(f"unknown task {name!r} (known: {known})")

@@ -108,7 +108,13 @@ class GymEnv:
 def _hidden_sizes(hidden: int | Sequence[int] | None, name: str) -> tuple[int, ...]:
     if hidden is None:
         hidden = 16
-    layers = (hidden,) if isinstance(hidden, int | np.integer) else tuple(hidden)
+    try:
+        layers = (hidden,) if isinstance(hidden, int | np.integer) else tuple(hidden)
+        if isinstance(hidden, str) or not all(int(h) == h for h in layers):
+            raise TypeError
+    except (TypeError, ValueError):
+        raise WnchlError(f"task {name}: hidden must be an int or a list of ints, "
+                         f"got {hidden!r}") from None
     if any(int(h) < 0 for h in layers):
         raise WnchlError(f"task {name}: hidden layer sizes must be >= 0, got {layers}")
     return tuple(int(h) for h in layers if int(h) > 0)
