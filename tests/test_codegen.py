@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import os
 import re
 import shutil
 import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -200,12 +202,21 @@ def test_strict_flags_no_vla_bounded_stack(tmp_path):
         build(dict(src.files), [f"lint_{model}.c"], kind="object", output="x.o", flags=flags)
 
 
-def test_output_is_deterministic():
+def test_output_is_deterministic(tmp_path):
+    # Two fresh processes (different hash seeds, clocks, dict histories) must write the
+    # same bytes: generated files carry no dates, paths or set-ordered content.
     rng = np.random.default_rng(9)
-    p = random_policy(rng, "wnchl", sizes=(3, 4, 2), mw=2)
-    a = generate(to_cmodel(p, name="det")).files
-    b = generate(to_cmodel(p, name="det")).files
-    assert a == b
+    path = random_policy(rng, "wnchl", sizes=(3, 4, 2), mw=2).save(tmp_path / "p.policy")
+    outs = []
+    for k, hashseed in enumerate(("1", "2")):
+        out = tmp_path / f"out{k}"
+        env = {**os.environ, "PYTHONHASHSEED": hashseed}
+        subprocess.run([sys.executable, "-m", "wnchl.cli", "export", str(path), "--out", str(out),
+                        "--name", "det", "--no-measure"], check=True, env=env,
+                       capture_output=True)
+        outs.append({f.name: f.read_bytes() for f in sorted(out.iterdir())
+                     if f.suffix in (".c", ".h")})
+    assert outs[0] == outs[1] and "det.c" in outs[0]
 
 
 def _asan_works() -> bool:

@@ -96,13 +96,15 @@ def test_population_run_equals_single_runs(model: str) -> None:
     task = _task(length=30)
     policies = [_policy(s, model) for s in range(5)]
     seeds = [10, 11, 12, 13, 14]
-    envs = [task.make_env(s) for s in seeds]
+    # Episodes of different lengths: finished rows keep stepping, their results must not move.
+    lengths = [12, 30, 7, 21, 30]
+    envs = [DriftEnv(n) for n in lengths]
     results = run_population(wnchl.batch_controller(policies), envs,
                              [task.make_fitness() for _ in seeds], seeds=seeds)
-    for p, s, r in zip(policies, seeds, results, strict=True):
-        single = run_episode(p.controller(), task.make_env(s), task.make_fitness(), seed=s)
+    for p, s, n, r in zip(policies, seeds, lengths, results, strict=True):
+        single = run_episode(p.controller(), DriftEnv(n), task.make_fitness(), seed=s)
         assert r.fitness == pytest.approx(single.fitness, abs=1e-12)
-        assert r.steps == single.steps
+        assert r.steps == single.steps == n
 
 
 def test_unknown_task_is_a_clear_error() -> None:
