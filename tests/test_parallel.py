@@ -119,3 +119,20 @@ def test_ray_backend_gives_the_same_log_as_the_process_backend(tmp_path) -> None
     pytest.importorskip("ray", reason="Ray is not installed (pip install 'wnchl[ray]')")
     assert _train(tmp_path, "ray", workers=2, backend="ray") == _train(tmp_path, "proc",
                                                                         workers=2)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("preset", ["ant-medium", "vsr-worm-low"])
+def test_physics_runs_are_identical_for_1_and_2_workers(tmp_path, preset) -> None:
+    # The real simulators (one world per worker, reused across episodes) must not make a
+    # genome's fitness depend on which worker ran it, or on what that worker ran before.
+    from wnchl.train import make_config, read_log, train
+
+    logs = []
+    for workers in (1, 2):
+        out = tmp_path / f"{preset}-{workers}"
+        cfg = make_config(dict(task=preset, model="wnchl", mw=2, es="es1", pop=6, gens=2,
+                               max_steps=40, workers=workers, out=str(out)))
+        train(cfg, progress="off")
+        logs.append(_strip(read_log(out)))
+    assert logs[0] == logs[1] and len(logs[0]) == 2
