@@ -1,11 +1,15 @@
 """VSR: seconds per 3600-step episode of vsr-biped-high with an NcHL controller, one core.
 
-Also splits the step into physics, sensing and controller, measured side by side.
+The machine is shared, so every figure is a minimum over repeats (the run least
+disturbed by other processes); the median episode is reported alongside. The
+step is split into physics, sensing, the rest of ``env.step`` and the controller,
+each timed in batches at a mid-episode state.
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -21,45 +25,47 @@ def _policy(task: Task) -> wnchl.Policy:
     return wnchl.make_policy("nchl", task.sizes, rules, eta=0.1)
 
 
+def _min_us(fn: Callable[[], object], number: int, repeat: int = 15) -> float:
+    best = float("inf")
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        for _ in range(number):
+            fn()
+        best = min(best, (time.perf_counter() - t0) / number)
+    return best * 1e6
+
+
 def run() -> list[Row]:
     task = make_task("vsr-biped-high", terrain="hilly-3-30-0")
     pol = _policy(task)
     env = task.make_env(0)
     rollout(pol, task, seed=0, env=env, max_steps=200)  # warm up
     wall, cpu = [], []
-    for _ in range(3):
+    for _ in range(5):
         t0, c0 = time.perf_counter(), time.process_time()
         rollout(pol, task, seed=0, env=env)
         wall.append(time.perf_counter() - t0)
         cpu.append(time.process_time() - c0)
-    episode = float(np.median(wall))
-    # Component split over 600 steps of the same episode.
+    episode = min(wall)
+    # Component split at a mid-episode state (contacts, full sensor windows).
     ctrl = pol.controller()
     ctrl.reset()
     obs, _ = env.reset(seed=0)
-    n = 600
-    t_phys = t_sense = t_ctrl = t_total = 0.0
-    for _ in range(n):
-        t0 = time.perf_counter()
-        a = ctrl.step(obs)
-        t1 = time.perf_counter()
-        obs, *_ = env.step(a)
-        t_total += time.perf_counter() - t0
-        t_ctrl += t1 - t0
-    for _ in range(n):
-        t0 = time.perf_counter()
-        env._advance()
-        t1 = time.perf_counter()
-        env.sensors.sense()
-        t_phys += t1 - t0
-        t_sense += time.perf_counter() - t1
-    us = 1e6 / n
+    for _ in range(1500):
+        obs, *_ = env.step(ctrl.step(obs))
+    action = ctrl.step(obs)
+    t_ctrl = _min_us(lambda: ctrl.step(obs), 100)
+    t_step = _min_us(lambda: env.step(action), 30)
+    t_phys = _min_us(env._advance, 30)
+    t_sense = _min_us(env.sensors.sense, 100)
     return [
-        Row("vsr", "biped-high episode (3600 steps, NcHL)", episode, "s", f"<= {TARGET_S}",
-            episode <= TARGET_S),
-        Row("vsr", "biped-high episode CPU time", float(np.median(cpu)), "s"),
-        Row("vsr", "per step: total", t_total * us, "us"),
-        Row("vsr", "per step: physics", t_phys * us, "us"),
-        Row("vsr", "per step: sensors", t_sense * us, "us"),
-        Row("vsr", "per step: NcHL controller", t_ctrl * us, "us"),
+        Row("vsr", "biped-high episode (3600 steps, NcHL), min of 5", episode, "s",
+            f"<= {TARGET_S}", episode <= TARGET_S),
+        Row("vsr", "biped-high episode, median of 5", float(np.median(wall)), "s"),
+        Row("vsr", "biped-high episode CPU time, min of 5", min(cpu), "s"),
+        Row("vsr", "per step: env.step", t_step, "us"),
+        Row("vsr", "per step: physics (3 substeps)", t_phys, "us"),
+        Row("vsr", "per step: sensors", t_sense, "us"),
+        Row("vsr", "per step: other env work", t_step - t_phys - t_sense, "us"),
+        Row("vsr", "per step: NcHL controller", t_ctrl, "us"),
     ]

@@ -95,7 +95,8 @@ class VSREnv:
         self.action_size = robot.n_voxels
         self._inv_n = 1.0 / robot.n_voxels
         self.sensors = SensorBank(robot)
-        lo, rest, hi = (np.tile(r, robot.n_voxels) for r in spring_ranges())
+        # (voxels, 18) tables: row i holds voxel i's springs (the springs' voxel-major order).
+        lo, rest, hi = (np.tile(r, (robot.n_voxels, 1)) for r in spring_ranges())
         self._rest, self._dlo, self._dhi = rest, rest - lo, hi - rest
         self._rng = np.random.default_rng(seed)
         self._terrain_cache: dict[str, Terrain] = {}
@@ -155,7 +156,6 @@ class VSREnv:
         )
         self.space, self.built, self.terrain = space, built, terrain
         self._writer = RestLengthWriter(built.springs) if self.fast_springs else _SlowWriter(built)
-        self._spring_voxel = built.spring_voxel
         space.step(0.0)  # pymunk's own first-step checks (masses, moments); advances nothing
 
     def _placement(self, terrain: Terrain) -> tuple[float, float]:
@@ -190,7 +190,7 @@ class VSREnv:
         self._x0 = float(self.sensors.read_state()[:, COL_POS][self.built.corner_body].mean())
         self._advance()
         obs = self.sensors.sense()
-        self._x = float(self.sensors.centres_c.real.sum()) * self._inv_n
+        self._x = self.sensors.x_sum() * self._inv_n
         return obs, self._info(terrain=self.terrain.name)
 
     def _advance(self) -> None:
@@ -210,23 +210,31 @@ class VSREnv:
         """
         if self.space is None:
             raise WnchlError("VSREnv.step called before reset")
-        a = np.asarray(action, dtype=np.float64).reshape(-1)
+        a = action
+        if type(a) is not np.ndarray or a.dtype != np.float64 or a.ndim != 1:
+            a = np.asarray(action, dtype=np.float64).reshape(-1)
         if a.shape[0] != self.action_size:
             raise WnchlError(
                 f"VSR action has {a.shape[0]} values, the robot has {self.action_size} voxels"
             )
-        if not np.isfinite(a).all():
+        # Clip first: max/min keep a NaN, which the sum then reveals (nan_to_num before
+        # or after clipping gives the same signal: NaN -> 0, ±inf -> ±1).
+        a = np.maximum(a, -1.0)
+        np.minimum(a, 1.0, out=a)
+        if not math.isfinite(np.add.reduce(a)):
             a = np.nan_to_num(a, nan=0.0)
-        a = np.clip(a, -1.0, 1.0)
         self.action = a
-        fs = a[self._spring_voxel]
-        self._writer.write(self._rest - np.where(fs >= 0.0, self._dlo, self._dhi) * fs)
+        col = a[:, None]
+        d = np.where(col >= 0.0, self._dlo, self._dhi)
+        np.multiply(d, col, out=d)
+        np.subtract(self._rest, d, out=d)
+        self._writer.write(d.reshape(-1))
         x_before = self._x
         self._advance()
         self._steps += 1
         obs = self.sensors.sense()
-        x = float(self.sensors.centres_c.real.sum()) * self._inv_n
-        if not np.isfinite(x):  # the physics blew up: end the episode, keep the last x
+        x = self.sensors.x_sum() * self._inv_n
+        if not math.isfinite(x):  # the physics blew up: end the episode, keep the last x
             obs = np.nan_to_num(obs, nan=0.5, posinf=1.0, neginf=0.0)
             return obs, 0.0, True, False, self._info(unstable=True)
         self._x = x

@@ -1,11 +1,15 @@
 """Voxel sensors, vectorised over the robot: area, touch, velocity, lidar.
 
-Every control step :class:`SensorBank` reads all bodies in one batch call and
-computes every voxel's ``a, t, vx, vy, l1, l2, l3`` with a handful of numpy calls
-(numpy's per-call overhead, not arithmetic, is the cost at this size), then
-gathers the configured entries into the observation. All values are in [0, 1].
+Every control step :class:`SensorBank` reads all bodies in one C call and
+computes every voxel's ``a, t, vx, vy, l1, l2, l3`` with a few dozen numpy calls
+into preallocated buffers (numpy's per-call overhead, not arithmetic, is the
+cost at this size), then gathers the configured entries into the observation.
+All values are in [0, 1].
 
 Planar vectors are complex numbers: rotations are products, no trigonometry.
+The arithmetic (operations, operand order, BLAS calls) is fixed: episodes are
+chaotic, so any change of rounding would change fitness values
+(``tools/check_vsr_bitwise.py`` guards this).
 """
 
 from __future__ import annotations
@@ -27,7 +31,6 @@ AREA_GAIN = 4.0  # 0.5 + 0.5·tanh(4 (ar − 1))
 LIDAR_RANGE = 10.0  # m
 LIDAR_ANGLES = np.deg2rad([-30.0, 0.0, 30.0])  # around the voxel's east axis
 _RAY = LIDAR_RANGE * np.exp(1j * LIDAR_ANGLES)
-_NULL = ffi.NULL
 _FIELDS = (
     pbatch.BodyFields.POSITION
     | pbatch.BodyFields.ANGLE
@@ -40,7 +43,11 @@ COL_ANGLE = _LAYOUT[pbatch.BodyFields.ANGLE][0]
 COL_POS = _LAYOUT[pbatch.BodyFields.POSITION][0]
 COL_VEL = _LAYOUT[pbatch.BodyFields.VELOCITY][0]
 COL_W = _LAYOUT[pbatch.BodyFields.ANGULAR_VELOCITY][0]
-
+_BODY_ITER = ffi.addressof(lib, "pmSpaceBodyGetIteratorFuncBatched")
+# cpSegmentQueryInfo as float64 words: alpha's word index and the struct's size in words.
+_INFO_WORDS = ffi.sizeof("cpSegmentQueryInfo") // 8
+_ALPHA_WORD = ffi.offsetof("cpSegmentQueryInfo", "alpha") // 8
+_QUIET = {"invalid": "ignore", "divide": "ignore"}  # NaN state: the env ends the episode
 
 
 def observation_index(robot: RobotSpec) -> np.ndarray:
@@ -66,34 +73,65 @@ class SensorBank:
         self.robot = robot
         n = self.n = robot.n_voxels
         self.obs_index = observation_index(robot)
-        # Internal flat feature vector F = [tanh-normalised a (N), vx (N), vy (N) | t (N) |
-        # l (3N)]; map the (N, 7) table's flat index to F.
+        self.lidar_voxels = np.array([i for i, s in enumerate(robot.sensors) if "l" in s], np.intp)
+        nl = len(self.lidar_voxels)
+        # Internal flat feature vector F = [vx, vy interleaved (2N) | a (N) | t (N) |
+        # lidar (3N): lidar voxels first, the others stay 1]; the first 3N go through tanh.
+        # Map the (N, 7) table's flat index to F.
+        rank = np.empty(n, np.intp)
+        others = np.setdiff1d(np.arange(n), self.lidar_voxels)
+        rank[self.lidar_voxels] = np.arange(nl)
+        rank[others] = np.arange(nl, n)
         v, c = np.divmod(np.arange(7 * n), 7)
         to_f = np.select(
             [c == 0, c == 1, c == 2, c == 3],
-            [v, 3 * n + v, n + v, 2 * n + v],
-            4 * n + 3 * v + (c - 4),
+            [2 * n + v, 3 * n + v, 2 * v, 2 * v + 1],
+            4 * n + 3 * rank[v] + (c - 4),
         )
         self._gather = to_f[self.obs_index]
         self._table_gather = to_f.reshape(n, 7)
-        self.lidar_voxels = np.array([i for i, s in enumerate(robot.sensors) if "l" in s], np.intp)
-        self._lidar_slots = (4 * n + 3 * self.lidar_voxels[:, None] + np.arange(3)).ravel()
+        self._lidar_slots = (4 * n + 3 * rank[self.lidar_voxels][:, None] + np.arange(3)).ravel()
         self._f = np.ones(7 * n)
         self._pre = np.zeros(3 * n)
+        self._pre_v = self._pre[: 2 * n].view(np.complex128)  # velocity window means
+        self._pre_a = self._pre[2 * n :]
+        self._f_tanh = self._f[: 3 * n]
+        self._f_touch = self._f[3 * n : 4 * n]
+        self._f_lidar = self._f[4 * n : 4 * n + 3 * nl]
         self._touch = np.zeros((TOUCH_WINDOW, n))
         self._vel = np.zeros((VELOCITY_WINDOW, n), dtype=np.complex128)
-        # Window means as dot products with 1/k weights, for k = 1..window readings.
+        # Window means as dot products with 1/k weights, for k = 1..window readings
+        # (velocity weights stored complex: the same BLAS call without a cast per step).
         self._touch_w = [np.full(k, 1.0 / k) for k in range(1, TOUCH_WINDOW + 1)]
         self._vel_w = [
-            np.full(k, 1.0 / (k * VELOCITY_SCALE)) for k in range(1, VELOCITY_WINDOW + 1)
+            np.full(k, 1.0 / (k * VELOCITY_SCALE), dtype=np.complex128)
+            for k in range(1, VELOCITY_WINDOW + 1)
         ]
         self._count = 0
         self._buffer = pbatch.Buffer()
+        self._batch = ffi.new("pmBatchedData *")
+        self._batch.fields = _FIELDS.value
+        self._batch.floatArray = self._buffer._float_arr
+        self._batch.intArray = self._buffer._int_arr
+        self._raw_ptr = None
         self.lidar_filter = pymunk.ShapeFilter(mask=GROUND_CATEGORY)
         # Direct C calls for the lidar: pymunk's wrapper builds result objects per ray.
+        # Rays' ends and results live in C arrays that numpy views write and read.
         self._flt = ffi.new("cpShapeFilter *", tuple(self.lidar_filter))[0]
-        self._info = ffi.new("cpSegmentQueryInfo *")
         self._segq = lib.cpSpaceSegmentQueryFirst
+        k = max(1, 3 * nl)
+        self._ray_ab = ffi.new("cpVect[]", 2 * k)
+        self._ray_info = ffi.new("cpSegmentQueryInfo[]", k)
+        ab = np.frombuffer(ffi.buffer(self._ray_ab), dtype=np.complex128)
+        self._ray_start, self._ray_end = ab[:k], ab[k:]
+        words = np.frombuffer(ffi.buffer(self._ray_info), dtype=np.float64)
+        self._ray_alpha = words.reshape(k, _INFO_WORDS)[:, _ALPHA_WORD]
+        self._rays = [
+            (self._ray_ab[j], self._ray_ab[k + j], self._ray_info + j) for j in range(3 * nl)
+        ]
+        self._lidar_voxels3 = np.repeat(self.lidar_voxels, 3)
+        self._ray_dir = np.tile(_RAY, nl)
+        self._ray_tmp = np.zeros(3 * nl, dtype=np.complex128)
         # One linear map from the 4N corner positions to e1, e2, centre, d1, d2 (N each):
         # bottom edge, top edge, centre, and the two diagonals (area = ½ |d1 × d2|).
         m = np.zeros((5 * n, 4 * n))
@@ -106,16 +144,34 @@ class SensorBank:
             m[4 * n + i, [b + TL, b + BR]] = (1, -1)
         self._geom = m.astype(np.complex128)
         self._corner_sum = np.kron(np.eye(n), np.full((1, 4), 0.25)).astype(np.complex128)
-        # Last reading, for the renderer, the fitness and the tests.
-        self.corners_c = np.zeros(4 * n, dtype=np.complex128)
-        self.centres_c = np.zeros(n, dtype=np.complex128)
-        self.axis = np.ones(n, dtype=np.complex128)
-        self.area_ratio = np.ones(n)
-        self.touching = np.zeros(n, dtype=bool)
+        # Per-step buffers (the last reading is kept in them).
+        self._cs = np.zeros((4 * n, _STRIDE))  # corner bodies' rows, BL BR TR TL per voxel
+        self._g = np.zeros(5 * n, dtype=np.complex128)
+        self._e12 = self._g[: 2 * n]
+        self._centre = self._g[2 * n : 3 * n]
+        self._centre_x = self._centre.real
+        self._d1, self._d2 = self._g[3 * n : 4 * n], self._g[4 * n :]
+        self._r12 = np.zeros(2 * n)
+        self._q12 = np.zeros(2 * n, dtype=np.complex128)
+        self._q1, self._q2 = self._q12[:n], self._q12[n:]
+        self._ru = np.zeros(n)
+        self._u = np.ones(n, dtype=np.complex128)
+        self._uc = np.ones(n, dtype=np.complex128)
+        self._ar = np.ones(n)
+        self._tmp_n = np.zeros(n, dtype=np.complex128)
+        self._tmp_imag = self._tmp_n.imag
+        self._v = np.zeros(4 * n, dtype=np.complex128)
+        self._rot = np.zeros(4 * n, dtype=np.complex128)
+        # Strided views into the corner rows (the strided matmul gives the same bits).
+        self._z = self._cs[:, COL_POS : COL_POS + 2].view(np.complex128)[:, 0]
+        self._cs_vel = self._cs[:, COL_VEL : COL_VEL + 2].view(np.complex128)[:, 0]
+        self._cs_angle = self._cs[:, COL_ANGLE]
+        self._cs_w = self._cs[:, COL_W]
 
     def attach(self, space: pymunk.Space, built: BuiltRobot) -> None:
         """Bind to a freshly built robot and clear the windows."""
         self.space = space
+        self._space_ptr = space._space
         self.built = built
         # The batch read lists bodies in insertion order; map them to ours.
         order = {b: k for k, b in enumerate(space.bodies)}
@@ -128,11 +184,12 @@ class SensorBank:
         self._shape_voxel = {
             s: i for i, shapes in enumerate(built.corner_shapes) for s in shapes
         }
-        self._contacts = np.zeros(self.n, dtype=np.int64)  # ground contacts per voxel
+        self._contacts = np.zeros(self.n)  # ground contacts per voxel (float: no cast per step)
         self._count = 0
         self._touch[:] = 0.0
         self._vel[:] = 0.0
         self._f[:] = 1.0
+        self._raw_ptr = None
 
     # Collision callbacks (robot shape vs ground): count contacts per voxel.
     def on_begin(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
@@ -148,10 +205,20 @@ class SensorBank:
             self._contacts[i] -= 1
 
     def _read_raw(self) -> np.ndarray:
-        buf = self._buffer
-        buf.clear()
-        pbatch.get_space_bodies(self.space, _FIELDS, buf)
-        return np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(-1, _STRIDE)
+        """(bodies, stride) batch rows of the space, in its insertion order.
+
+        pymunk's ``get_space_bodies`` made fresh cffi objects per call; we call the
+        same C iterator with a reused header and keep a numpy view of the array,
+        rebuilt only if the C side reallocated it.
+        """
+        arr = self._buffer._float_arr
+        arr.num = 0
+        lib.cpSpaceEachBody(self._space_ptr, _BODY_ITER, self._batch)
+        if arr.arr != self._raw_ptr or arr.num != self._raw_num:
+            self._raw_ptr, self._raw_num = arr.arr, arr.num
+            raw = np.frombuffer(ffi.buffer(arr.arr, 8 * arr.num), dtype=np.float64)
+            self._raw = raw.reshape(-1, _STRIDE)
+        return self._raw
 
     def read_state(self) -> np.ndarray:
         """(V, 6) rows [angle, x, y, vx, vy, ω] per body in ``built.bodies`` order.
@@ -163,43 +230,92 @@ class SensorBank:
 
     def sense(self) -> np.ndarray:
         """Read the world, update the windows; return the observation (all in [0, 1])."""
-        n = self.n
-        cs = self._read_raw()[self._corner_rows]  # (4N, 6): corners BL BR TR TL per voxel
-        z = np.ascontiguousarray(cs[:, COL_POS : COL_POS + 2]).view(np.complex128).ravel()
-        self.corners_c = z
-        g = self._geom @ z
-        e1, e2, centre, d1, d2 = g[:n], g[n : 2 * n], g[2 * n : 3 * n], g[3 * n : 4 * n], g[4 * n :]
-        self.centres_c = centre
-        ar = (d1.conj() * d2).imag * (0.5 / (SIDE * SIDE))
-        self.area_ratio = ar
+        cs = self._cs
+        self._read_raw().take(self._corner_rows, axis=0, out=cs, mode="clip")
+        g = self._g
+        np.matmul(self._geom, self._z, out=g)
+        ar = self._ar
+        tmp = self._tmp_n
+        np.conjugate(self._d1, out=tmp)
+        np.multiply(tmp, self._d2, out=tmp)
+        np.multiply(self._tmp_imag, 0.5 / (SIDE * SIDE), out=ar)
         # Voxel axis: mean direction of its bottom and top edges.
-        with np.errstate(invalid="ignore", divide="ignore"):  # NaN state: env ends the episode
-            u = e1 / np.abs(e1) + e2 / np.abs(e2)
-            u /= np.abs(u)
-        self.axis = u
+        u, r12, q12, ru = self._u, self._r12, self._q12, self._ru
+        np.abs(self._e12, out=r12)
+        # Entering np.errstate costs as much as three ufunc calls: only a non-finite state
+        # (then the env ends the episode) can make these divisions warn.
+        if math.isfinite(r12 @ r12):
+            np.divide(self._e12, r12, out=q12)
+            np.add(self._q1, self._q2, out=u)
+            np.abs(u, out=ru)
+            np.divide(u, ru, out=u)
+        else:
+            with np.errstate(**_QUIET):
+                np.divide(self._e12, r12, out=q12)
+                np.add(q12[: self.n], q12[self.n :], out=u)
+                np.abs(u, out=ru)
+                np.divide(u, ru, out=u)
         # Corner-mass centres' velocity v_cog + iω·e^{iα}·arm, mean per voxel, in its frame.
-        v = np.ascontiguousarray(cs[:, COL_VEL : COL_VEL + 2]).view(np.complex128).ravel()
-        v += cs[:, COL_W] * (np.exp(1j * cs[:, COL_ANGLE]) * self._iarm)
-        self._vel[self._count % VELOCITY_WINDOW] = (self._corner_sum @ v) * u.conj()
-        self.touching = self._contacts > 0
-        self._touch[self._count % TOUCH_WINDOW] = self.touching
-        self._count += 1
-        nv = min(self._count, VELOCITY_WINDOW)
-        nt = min(self._count, TOUCH_WINDOW)
-        pre = self._pre
-        pre[:n] = AREA_GAIN * (ar - 1.0)
-        pre[n:] = (self._vel_w[nv - 1] @ self._vel[:nv]).view(np.float64).reshape(n, 2).T.ravel()
-        f = self._f
-        f[: 3 * n] = 0.5 + 0.5 * np.tanh(pre)
-        f[3 * n : 4 * n] = self._touch_w[nt - 1] @ self._touch[:nt]
-        if len(self.lidar_voxels):
-            self._lidar(u)
-        return f[self._gather]
+        rot, v = self._rot, self._v
+        np.multiply(1j, self._cs_angle, out=rot)
+        np.exp(rot, out=rot)
+        np.multiply(rot, self._iarm, out=rot)
+        np.multiply(self._cs_w, rot, out=rot)
+        np.add(self._cs_vel, rot, out=v)
+        k = self._count
+        np.matmul(self._corner_sum, v, out=tmp)
+        np.conjugate(u, out=self._uc)
+        np.multiply(tmp, self._uc, out=self._vel[k % VELOCITY_WINDOW])
+        np.minimum(self._contacts, 1.0, out=self._touch[k % TOUCH_WINDOW])
+        k += 1
+        self._count = k
+        nv = k if k < VELOCITY_WINDOW else VELOCITY_WINDOW
+        nt = k if k < TOUCH_WINDOW else TOUCH_WINDOW
+        pre_a = self._pre_a
+        np.subtract(ar, 1.0, out=pre_a)
+        np.multiply(pre_a, AREA_GAIN, out=pre_a)
+        np.matmul(self._vel_w[nv - 1], self._vel[:nv], out=self._pre_v)
+        f = self._f_tanh
+        np.tanh(self._pre, out=f)
+        np.multiply(f, 0.5, out=f)
+        np.add(f, 0.5, out=f)
+        np.matmul(self._touch_w[nt - 1], self._touch[:nt], out=self._f_touch)
+        if self._rays:
+            self._lidar()
+        return self._f.take(self._gather)
 
+    def x_sum(self) -> float:
+        """Sum of the voxel centres' x at the last reading (the env scales it to the mean)."""
+        return float(np.add.reduce(self._centre_x))
+
+    # -- the last reading (copies), for the renderer, the fitness and the tests ----------
     @property
     def features(self) -> np.ndarray:
         """(N, 7) table ``[a, t, vx, vy, l1, l2, l3]`` of the last reading (lidar = 1 if unused)."""
         return self._f[self._table_gather]
+
+    @property
+    def corners_c(self) -> np.ndarray:
+        """(4N,) outer corners as complex numbers, BL BR TR TL per voxel."""
+        return self._z.copy()
+
+    @property
+    def centres_c(self) -> np.ndarray:
+        return self._centre.copy()
+
+    @property
+    def axis(self) -> np.ndarray:
+        """(N,) unit vectors (complex) of the voxels' axes."""
+        return self._u.copy()
+
+    @property
+    def area_ratio(self) -> np.ndarray:
+        return self._ar.copy()
+
+    @property
+    def touching(self) -> np.ndarray:
+        """(N,) bool: voxel in contact with the ground at the last reading."""
+        return self._touch[(self._count - 1) % TOUCH_WINDOW] > 0.0
 
     @property
     def corners(self) -> np.ndarray:
@@ -214,7 +330,7 @@ class SensorBank:
     @property
     def angles(self) -> np.ndarray:
         """(N,) voxel axis angles (rad) at the last reading."""
-        return np.angle(self.axis)
+        return np.angle(self._u)
 
     def lidar_rays(self) -> list[tuple[tuple[float, float], tuple[float, float]]]:
         """(start, hit point or range end) of every lidar ray at the last reading."""
@@ -222,19 +338,19 @@ class SensorBank:
         lv = self.lidar_voxels
         vals = self._f[self._lidar_slots].reshape(-1, 3)
         for k, i in enumerate(lv):
-            c = self.centres_c[i]
+            c = self._centre[i]
             for j in range(3):
-                e = c + self.axis[i] * _RAY[j] * vals[k, j]
+                e = c + self._u[i] * _RAY[j] * vals[k, j]
                 out.append(((c.real, c.imag), (e.real, e.imag)))
         return out
 
-    def _lidar(self, u: np.ndarray) -> None:
-        lv = self.lidar_voxels
-        start = np.repeat(self.centres_c[lv], 3)
-        end = start + (u[lv][:, None] * _RAY).ravel()
-        out = []
-        query, space, flt, info, null = self._segq, self.space._space, self._flt, self._info, _NULL
-        for s, e in zip(start.tolist(), end.tolist(), strict=True):
-            hit = query(space, (s.real, s.imag), (e.real, e.imag), 0.0, flt, info)
-            out.append(1.0 if hit == null else info.alpha)
-        self._f[self._lidar_slots] = out
+    def _lidar(self) -> None:
+        # start = voxel centre, end = start + axis · ray; alpha stays 1 on a miss.
+        self._centre.take(self._lidar_voxels3, out=self._ray_start, mode="clip")
+        self._u.take(self._lidar_voxels3, out=self._ray_tmp, mode="clip")
+        np.multiply(self._ray_tmp, self._ray_dir, out=self._ray_tmp)
+        np.add(self._ray_start, self._ray_tmp, out=self._ray_end)
+        query, space, flt = self._segq, self._space_ptr, self._flt
+        for a, b, info in self._rays:
+            query(space, a, b, 0.0, flt, info)
+        self._f_lidar[:] = self._ray_alpha
