@@ -1,0 +1,130 @@
+"""Smoke runs of every experiment at a tiny budget, plus the pieces they are built from."""
+
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from wnchl.errors import WnchlError
+from wnchl.experiments import common, memory, rq1, rq2, rq3
+from wnchl.experiments.common import BUDGETS, Execution
+
+# Even smaller than the CLI's "tiny": a smoke test checks files and wiring, not results.
+TINY = replace(BUDGETS["tiny"], es1_pop=3, es2_pop=4, vsr_steps=12, ant_steps=12, rq2_steps=12,
+               mw_grid=(2, 12), pca_rollouts=1)
+QUIET = Execution(progress="off", log=lambda m: None)
+
+
+def _png_ok(path: Path) -> None:
+    data = path.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    assert 2_000 < len(data) < 300_000
+
+
+def test_rq1_smoke(tmp_path: Path) -> None:
+    s = rq1.Settings(tasks=("vsr-worm-low", "ant-medium"))
+    report = rq1.run(TINY, tmp_path, QUIET, s)
+    res = json.loads((tmp_path / "rq1" / "rq1.json").read_text())
+    assert set(res["tasks"]) == {"vsr-worm-low", "ant-medium"}
+    for t in res["tasks"].values():
+        assert len(t["scores"]["HL"]) == len(t["scores"]["NcHL"]) == TINY.runs
+    for f in ("rq1_vsr_curves", "rq1_vsr_boxes", "rq1_ant_curves", "rq1_ant_boxes"):
+        _png_ok(tmp_path / "rq1" / f"{f}.png")
+    text = report.read_text()
+    assert "TOST" in text and "vsr-worm-low" in text
+    # The runs were trained with the experiment's settings.
+    cfg = json.loads((tmp_path / "runs/ant-medium/nchl-es2-w0uniform/seed1/config.json")
+                     .read_text())
+    assert (cfg["es"], cfg["pop"], cfg["gens"], cfg["w0"], cfg["seed"]) == (
+        "es2", 4, 2, "uniform", 1)
+
+
+def test_rq2_smoke_and_conversion_identity(tmp_path: Path) -> None:
+    s = rq2.Settings(tasks=("ant-medium",))
+    rq2.run(TINY, tmp_path, QUIET, s)
+    res = json.loads((tmp_path / "rq2" / "rq2.json").read_text())["tasks"]["ant-medium"]
+    for f in ("rq2_approx_trend", "rq2_fitness_trend", "rq2_boxes"):
+        _png_ok(tmp_path / "rq2" / f"{f}.png")
+    # With M_w >= the episode length the window holds every update: WNcHL == NcHL (W0 = 0).
+    np.testing.assert_allclose(np.asarray(res["f_wnchl"])[:, -1], res["f_nchl"], rtol=1e-9)
+    n, w = res["neurons"], res["synapses"]
+    assert (n, w) == (228, 28 * 128 + 128 * 64 + 64 * 8)
+    assert res["memory_ratio"] == [2 * n / w, 12 * n / w]
+    assert len(res["f_wnchl_direct"]) == TINY.runs and 0 <= res["mwu_p"] <= 1
+
+    # A second call reuses the finished runs and cached scores (no retraining).
+    logs = sorted((tmp_path / "runs").rglob("log.jsonl"))
+    stamps = [p.stat().st_mtime_ns for p in logs]
+    rq2.run(TINY, tmp_path, QUIET, s)
+    assert [p.stat().st_mtime_ns for p in logs] == stamps
+
+
+def test_rq3_smoke(tmp_path: Path) -> None:
+    rq3.run(TINY, tmp_path, QUIET, rq3.Settings(tasks=("ant-medium",)))
+    _png_ok(tmp_path / "rq3" / "rq3_pca_ant-medium.png")
+    res = json.loads((tmp_path / "rq3" / "rq3.json").read_text())["tasks"]["ant-medium"]
+    traj = res["mean_trajectories"]["Input"]
+    assert set(traj) == set(rq3.MODELS)
+    assert np.asarray(traj["HL"]).shape == (TINY.ant_steps, 2)
+
+
+def test_memory_smoke(tmp_path: Path) -> None:
+    s = memory.Settings(tasks=("vsr-worm-low",), targets=())
+    memory.run(TINY, tmp_path, QUIET, s)
+    _png_ok(tmp_path / "memory" / "memory.png")
+    rows = json.loads((tmp_path / "memory" / "memory.json").read_text())["rows"]
+    n, w = 3 + 3 + 7, 3 * 3 + 3 * 7
+    got = {r["model"]: r for r in rows}
+    assert got["HL"]["paper_values"] == 6 * w
+    assert got["NcHL"]["paper_values"] == w + 5 * n
+    assert got["WNcHL M_w=2"]["paper_values"] == 5 * n + 2 * n
+    assert got["HL"]["optimize_paper"] == 120 and got["NcHL"]["optimize_paper"] == 46
+    for r in rows:  # sizeof measured on the host equals the layout's count
+        assert r["state_bytes"] == r["state_bytes_expected"]
+
+
+def test_run_dir_with_other_settings_is_refused(tmp_path: Path) -> None:
+    v = common.train_values(TINY, "vsr-worm-low", "nchl", "es1", seed=0)
+    common.ensure_run(v, tmp_path, QUIET)
+    with pytest.raises(WnchlError, match="other settings"):
+        common.ensure_run({**v, "pop": 5}, tmp_path, QUIET)
+
+
+def test_pca_helpers_against_naive() -> None:
+    rng = np.random.default_rng(0)
+    pts = rng.normal(size=(200, 3)) @ np.diag([5.0, 2.0, 0.3])
+    mean, comp = rq3.pca_fit(pts)
+    vals, vecs = np.linalg.eigh(np.cov(pts.T))
+    for k in range(2):  # the top eigenvectors of the covariance, up to sign
+        ref = vecs[:, -1 - k]
+        assert abs(abs(comp[k] @ ref) - 1) < 1e-9
+    a, b = np.ones((3, 2)), 3 * np.ones((1, 2))
+    np.testing.assert_array_equal(rq3.mean_trajectory([a, b]), [[2, 2], [1, 1], [1, 1]])
+
+
+def test_budgets_and_cli_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from wnchl.cli import main
+
+    paper = BUDGETS["paper"]
+    assert (paper.runs, paper.es1_pop, paper.es1_gens, paper.es2_pop, paper.es2_gens) == (
+        10, 40, 500, 500, 500)
+    assert BUDGETS["small"].mw_grid[0] == 2 and BUDGETS["small"].mw_grid[-1] == 1000
+    assert main(["experiment", "rq1", "--budget", "tiny", "--out", str(tmp_path),
+                 "--tasks", "ant-nope"]) == 2
+    assert "unknown task" in capsys.readouterr().err
+    assert main(["experiment", "memory", "--out", str(tmp_path), "--no-direct"]) == 2
+    with pytest.raises(WnchlError):
+        common.get_budget("huge")
+
+
+def test_plots_without_matplotlib(monkeypatch: pytest.MonkeyPatch) -> None:
+    from wnchl.experiments import plots
+
+    monkeypatch.setitem(sys.modules, "matplotlib", None)
+    with pytest.raises(WnchlError, match=r"wnchl\[plot\]"):
+        plots.pyplot()

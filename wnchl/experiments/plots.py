@@ -1,0 +1,201 @@
+"""The experiments' figures (matplotlib, an optional extra: ``pip install 'wnchl[plot]'``).
+
+Every function takes plain arrays / dicts (what the experiment also writes to
+JSON) and a path, and writes one PNG.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from wnchl.errors import WnchlError
+
+COLORS = {"HL": "#1f77b4", "NcHL": "#d95f02", "WNcHL": "#1b9e77",
+          "HL-Random": "#7570b3", "NcHL-Random": "#8c564b"}
+DPI = 100
+
+
+def pyplot() -> Any:
+    """matplotlib.pyplot on the headless Agg backend, or a one-line WnchlError."""
+    try:
+        import matplotlib
+    except ImportError:
+        raise WnchlError("figures need matplotlib: pip install 'wnchl[plot]'") from None
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig: Any, path: Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=DPI, bbox_inches="tight")
+    pyplot().close(fig)
+    return path
+
+
+def _title_and_legend(fig: Any, ax: Any, title: str) -> None:
+    """Suptitle on top; the legend inside the first axes (constrained layout)."""
+    if title:
+        fig.suptitle(title, fontsize=11)
+    ax.legend(fontsize=8, frameon=True, framealpha=0.8, loc="best")
+
+
+def _band(ax: Any, y: np.ndarray, label: str, color: str | None = None) -> None:
+    """Mean ± std over runs (rows) against generation."""
+    y = np.atleast_2d(y)
+    m, s = y.mean(0), y.std(0)
+    x = np.arange(y.shape[1])
+    c = color or COLORS.get(label)
+    ax.plot(x, m, color=c, label=label, lw=1.6)
+    ax.fill_between(x, m - s, m + s, color=c, alpha=0.25, lw=0)
+
+
+def curve_grid(panels: dict[str, dict[str, np.ndarray]], path: Path, *, ncols: int = 2,
+               ylabel: str = "Distance", title: str = "") -> Path:
+    """One panel per key (e.g. task): best-so-far curves, mean ± std over runs, per model."""
+    plt = pyplot()
+    n = len(panels)
+    ncols = min(ncols, n)
+    nrows = -(-n // ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(4.2 * ncols, 2.8 * nrows), squeeze=False,
+                             layout="constrained")
+    for ax, (name, models) in zip(axes.flat, panels.items(), strict=False):
+        for label, y in models.items():
+            _band(ax, y, label)
+        ax.set_title(name, fontsize=10)
+        ax.grid(alpha=0.3)
+        ax.set_xlabel("Generation")
+        ax.set_ylabel(ylabel)
+    for ax in list(axes.flat)[n:]:
+        ax.set_visible(False)
+    _title_and_legend(fig, axes.flat[0], title)
+    return _save(fig, path)
+
+
+def boxes(groups: dict[str, dict[str, Sequence[float]]], pvalues: dict[str, float | None],
+          path: Path, *, ylabel: str = "Distance", ptitle: str = "p", title: str = "") -> Path:
+    """Box plots of final scores, two (or more) models per group, a p-value above each group."""
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(max(4.0, 1.5 * len(groups) + 1.0), 3.2))
+    pos, ticks = 1.0, []
+    labels_seen: dict[str, Any] = {}
+    top = -np.inf
+    for gname, models in groups.items():
+        xs = []
+        for label, vals in models.items():
+            v = np.asarray(vals, dtype=float)
+            bp = ax.boxplot([v], positions=[pos], widths=0.7, patch_artist=True,
+                            medianprops={"color": "black"})
+            bp["boxes"][0].set_facecolor(COLORS.get(label, "grey"))
+            labels_seen.setdefault(label, bp["boxes"][0])
+            ax.scatter(np.full(v.size, pos), v, s=9, color="black", zorder=3)
+            top = max(top, float(v.max()))
+            xs.append(pos)
+            pos += 1.0
+        ticks.append((float(np.mean(xs)), gname, xs))
+        pos += 0.6
+    lo, hi = ax.get_ylim()
+    span = hi - lo
+    for (x, _name, _), p in zip(ticks, [pvalues.get(t[1]) for t in ticks], strict=True):
+        if p is not None:
+            ax.text(x, hi + 0.03 * span, f"{ptitle}={p:.2f}", ha="center", va="bottom",
+                    fontsize=8)
+    ax.set_ylim(lo, hi + 0.15 * span)
+    ax.set_xticks([t[0] for t in ticks], [t[1].replace("-", "\n", 1) for t in ticks],
+                  fontsize=8)
+    ax.set_ylabel(ylabel)
+    ax.grid(axis="y", alpha=0.3)
+    ax.legend(list(labels_seen.values()), list(labels_seen), loc="upper center",
+              bbox_to_anchor=(0.5, -0.22), ncol=len(labels_seen), frameon=False)
+    if title:
+        ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def approx_trend(panels: dict[str, dict[str, Any]], path: Path) -> Path:
+    """RQ2: F_WNcHL / F_NcHL (mean ± std over runs) and memory ratio against M_w."""
+    plt = pyplot()
+    from matplotlib.ticker import NullFormatter
+
+    n = len(panels)
+    fig, axes = plt.subplots(1, n, figsize=(4.6 * n, 3.2), squeeze=False)
+    for ax, (name, d) in zip(axes.flat, panels.items(), strict=True):
+        mw = np.asarray(d["mw"], dtype=float)
+        r = np.asarray(d["ratio"], dtype=float)  # (runs, len(mw))
+        m, s = np.nanmean(r, 0), np.nanstd(r, 0)
+        c = COLORS["WNcHL"]
+        ax.plot(mw, m, "o-", color=c, ms=3, label="performance ratio")
+        ax.fill_between(mw, m - s, m + s, color=c, alpha=0.25, lw=0)
+        ax.axhline(1.0, color="grey", lw=0.8, ls=":")
+        ax.set_xscale("log")
+        ax.set_xticks(mw, [str(int(v)) for v in mw], fontsize=7)
+        ax.xaxis.set_minor_formatter(NullFormatter())
+        ax.set_xlabel("$M_w$")
+        ax.set_ylabel("$F_{WNcHL} / F_{NcHL}$", color=c)
+        ax.set_title(name, fontsize=10)
+        ax.grid(alpha=0.3)
+        ax2 = ax.twinx()
+        ax2.plot(mw, d["memory_ratio"], "k--", lw=1.2, label="memory ratio $M_w N / W$")
+        ax2.set_ylabel("memory ratio $M_w N / W$")
+        ax2.set_yscale("log")
+        h1, l1 = ax.get_legend_handles_labels()
+        h2, l2 = ax2.get_legend_handles_labels()
+        ax.legend(h1 + h2, l1 + l2, loc="upper left", fontsize=7, frameon=False)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def pca_trajectories(panels: dict[str, dict[str, np.ndarray]], path: Path,
+                     title: str = "") -> Path:
+    """RQ3: for each layer (column) the mean 2-D PCA trajectory of each model against step.
+
+    ``panels[layer][model]`` is a (T, 2) array; row 0 of the figure is PC 1, row 1 PC 2.
+    """
+    plt = pyplot()
+    n = len(panels)
+    fig, axes = plt.subplots(2, n, figsize=(4.0 * n, 4.6), squeeze=False, sharex=True,
+                             layout="constrained")
+    for j, (layer, models) in enumerate(panels.items()):
+        for label, traj in models.items():
+            t = np.arange(traj.shape[0])
+            for i in range(2):
+                axes[i, j].plot(t, traj[:, i], color=COLORS.get(label), lw=1.2, label=label,
+                                alpha=0.9)
+        axes[0, j].set_title(layer, fontsize=10)
+        axes[1, j].set_xlabel("Forward step")
+        for i in range(2):
+            axes[i, j].grid(alpha=0.3)
+            axes[i, j].set_ylabel(f"$f_{i + 1}$")
+    _title_and_legend(fig, axes[0, 0], title)
+    return _save(fig, path)
+
+
+def memory_bars(rows: list[dict[str, Any]], path: Path) -> Path:
+    """Memory to store (kB, log scale) of HL / NcHL / WNcHL for each Table 1 network."""
+    plt = pyplot()
+    nets = list(dict.fromkeys(r["network"] for r in rows))
+    models = list(dict.fromkeys(r["model"] for r in rows))
+    fig, ax = plt.subplots(figsize=(8.0, 3.2))
+    w = 0.8 / len(models)
+    for k, model in enumerate(models):
+        vals = [next(r["paper_bytes"] for r in rows if r["network"] == n and r["model"] == model)
+                / 1000.0 for n in nets]
+        ax.bar(np.arange(len(nets)) + (k - (len(models) - 1) / 2) * w, vals, w,
+               color=COLORS.get(model.split(" ")[0]), label=model)
+    # The paper's yardstick: an Arduino Nano has ~30 kB of flash.
+    ax.axhline(30.0, color="grey", ls="--", lw=1, label="Arduino Nano flash (30 kB)")
+    ax.set_yscale("log")
+    ax.set_xticks(np.arange(len(nets)), [n.replace("vsr-", "").replace("-", "\n") for n in nets],
+                  fontsize=8)
+    ax.set_ylabel("memory to store (kB, float32)")
+    ax.grid(axis="y", alpha=0.3)
+    ax.legend(frameon=False, fontsize=8)
+    fig.tight_layout()
+    return _save(fig, path)
