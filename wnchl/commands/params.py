@@ -34,7 +34,7 @@ def _trunc2(x: float) -> str:
 
 
 def _kb(b: int) -> str:
-    return f"{b / 1024:.1f} kB"
+    return f"{b / 1000:.1f} kB"  # SI kB, as the export's memory report and docs/results.md
 
 
 def run(args: argparse.Namespace) -> int:
