@@ -24,15 +24,6 @@ pytestmark = pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc
                                 reason="needs a host C compiler (gcc)")
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _cache(tmp_path_factory):
-    # One compile cache per test session (content-hashed, shared by the test modules).
-    mp = pytest.MonkeyPatch()
-    mp.setenv("WNCHL_CACHE_DIR", str(tmp_path_factory.getbasetemp() / "wnchl-cache"))
-    yield
-    mp.undo()
-
-
 def random_policy(rng: np.random.Generator, model: str, *, sizes=None, mw=None, **kw):
     if sizes is None:
         sizes = tuple(int(s) for s in rng.integers(1, 7, size=int(rng.integers(2, 5))))

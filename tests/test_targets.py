@@ -21,14 +21,6 @@ from wnchl.export import to_cmodel
 from wnchl.verify import load_library
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _cache(tmp_path_factory):
-    mp = pytest.MonkeyPatch()
-    mp.setenv("WNCHL_CACHE_DIR", str(tmp_path_factory.getbasetemp() / "wnchl-cache"))
-    yield
-    mp.undo()
-
-
 def need(name: str) -> T.Target:
     tg = T.get_target(name)
     try:

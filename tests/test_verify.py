@@ -17,14 +17,6 @@ pytestmark = pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc
                                 reason="needs a host C compiler (gcc)")
 
 
-@pytest.fixture(autouse=True, scope="module")
-def _cache(tmp_path_factory):
-    mp = pytest.MonkeyPatch()
-    mp.setenv("WNCHL_CACHE_DIR", str(tmp_path_factory.getbasetemp() / "wnchl-cache"))
-    yield
-    mp.undo()
-
-
 class ToyEnv:
     """A smooth, contracting system: closed-loop runs are not chaotic, so C must match."""
 
