@@ -87,6 +87,12 @@ class NcHL(PlasticBase):
         self._gemm = blas.sgemm if self.dtype == np.float32 else blas.dgemm
         # In-place gemm needs Fortran-contiguous W slices; scipy would silently copy otherwise.
         assert all(w[0].flags.f_contiguous for w in self._w)
+        # Single-controller fast path: controller 0's views, made once (buffers never move).
+        self._one = [
+            (w[0], ut[0, :8], vt[0, :8], ut[0, U_VARYING], vt[0, V_VARYING], up[0], vq[0])
+            for w, ut, vt, up, vq in zip(self._w, self._ut, self._vt, self._up, self._vq,
+                                         strict=True)
+        ]
         self._dwt = [
             np.empty((p, w.shape[1], w.shape[0]), dtype=self.dtype) if small else None
             for w, small in zip(self._w0, self._small, strict=True)
@@ -99,16 +105,14 @@ class NcHL(PlasticBase):
     def _step1(self, a0: np.ndarray) -> np.ndarray:
         acts = [a0]
         pres: list[np.ndarray | None] = [None]
-        ws = [w[0] for w in self._w]  # Fortran-ordered (n_in, n_out)
-        for w in ws:
+        for w, *_ in self._one:
             z = acts[-1] @ w
             pres.append(z)
             acts.append(self._act(z))
         gemm = self._gemm
-        for l, w in enumerate(ws):
-            ut, vt = self._ut[l][0, :8], self._vt[l][0, :8]
-            np.multiply(acts[l], self._up[l][0], out=ut[U_VARYING])
-            np.multiply(acts[l + 1], self._vq[l][0], out=vt[V_VARYING])
+        for l, (w, ut, vt, ut_var, vt_var, up, vq) in enumerate(self._one):
+            np.multiply(acts[l], up, out=ut_var)
+            np.multiply(acts[l + 1], vq, out=vt_var)
             gemm(1.0, ut.T, vt.T, beta=1.0, c=w, trans_b=True, overwrite_c=True)
         self._acts, self._pre = acts, pres
         return acts[-1]
