@@ -75,6 +75,9 @@ def run(args: argparse.Namespace) -> int:
             ax.fill_between(g["x"], g["mean"] - g["std"], g["mean"] + g["std"],
                             color=line.get_color(), alpha=0.2, linewidth=0)
     ax.set_xlabel("generation" if args.x == "gen" else "evaluations")
+    from matplotlib.ticker import MaxNLocator
+
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))  # no "generation 0.25"
     ax.set_ylabel(args.metric.replace("_", " ") + " fitness")
     if args.title:
         ax.set_title(args.title)
