@@ -219,15 +219,6 @@ class MemoryReport:
         return "\n".join(lines)
 
 
-def _bridge_library(cm: CModel, src: CSources) -> Path:
-    from wnchl.codegen.generate import render_bridge
-
-    files = dict(src.files)
-    files[f"{cm.name}_bridge.c"] = render_bridge(cm)
-    return build(files, [f"{cm.name}.c", f"{cm.name}_bridge.c"], kind="shared",
-                 output=f"lib{cm.name}.so")
-
-
 def memory_report(cm: CModel, src: CSources | None = None, *, measure: bool = True) -> MemoryReport:
     """The memory report of an export; ``measure`` compiles it to read sizeof and ``size``."""
     src = src or generate(cm)

@@ -341,7 +341,7 @@ def train(
     pkw = spec.policy_kwargs(task)
     dim = wnchl.genome_size(cfg.model, tuple(task.sizes), pkw["eta"] is not None)
     wnchl.policy_from_genome(np.zeros(dim), **pkw)  # fail here, not in a worker, on bad settings
-    strategy = make_strategy("sep-cmaes" if cfg.es == "sep-cmaes" else cfg.es,
+    strategy = make_strategy(cfg.es,
                              **cfg.strategy_params())
 
     if _resume is None:

@@ -62,6 +62,9 @@ def run(args: argparse.Namespace) -> int:
 
         target = get_target(args.target)
     policy = wnchl.load_policy(policy_path(args.policy))
+    if adt in ("int8", "int16") and policy.input_activation == "identity":
+        print(f"note: with input_activation=identity, {adt} storage clips observations to "
+              "[-1, 1): scale them into that range in your firmware")
     res = export_policy(policy, args.out, name=args.name, dtype=args.dtype, model=args.model,
                         mw=args.mw, measure=not args.no_measure,
                         activation_dtype=adt or "float")
