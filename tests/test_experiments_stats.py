@@ -97,3 +97,14 @@ def test_mannwhitneyu_paper_sized_separation() -> None:
     assert r.statistic == 0.0
     assert r.pvalue == pytest.approx(ss.mannwhitneyu(x, y).pvalue)
     assert r.pvalue < 0.001
+
+
+def test_mannwhitney_all_tied_is_no_evidence() -> None:
+    from scipy import stats as sps
+
+    from wnchl.experiments.stats import mannwhitneyu
+
+    for a, b in (([5.0, 5.0, 5.0], [5.0, 5.0, 5.0]), ([0.0] * 10, [0.0] * 10)):
+        ours = mannwhitneyu(a, b)
+        ref = sps.mannwhitneyu(a, b, alternative="two-sided")
+        assert ours.pvalue == pytest.approx(ref.pvalue) == 1.0

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from wnchl.errors import WnchlError
 from wnchl.experiments import plots
 from wnchl.experiments.common import (
     ANT_TASKS,
@@ -76,7 +77,7 @@ def run(budget: Budget, out: Path, ex: Execution, settings: Settings = Settings(
         try:
             tr = tost_relative(scores["HL"], scores["NcHL"], settings.bound)
             p_tost, bound = tr.pvalue, tr.bound
-        except Exception:  # noqa: BLE001 - a zero pooled mean or < 2 runs: no test
+        except WnchlError:  # a zero pooled mean or < 2 runs: no test
             p_tost, bound = None, None
         p_mwu = mannwhitneyu(scores["HL"], scores["NcHL"]).pvalue
         name = task.replace("vsr-", "")

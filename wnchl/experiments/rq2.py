@@ -120,7 +120,10 @@ def run(budget: Budget, out: Path, ex: Execution, settings: Settings = Settings(
             mwu = mannwhitneyu(f_nchl, f_direct)
             mn, sn = mean_std(f_nchl)
             md, sd = mean_std(f_direct)
-            conv_ratio = float(np.nanmean(ratio[:, j2])) if j2 is not None else float("nan")
+            # Both as a ratio of means over runs: the directly trained runs are not paired
+            # with the NcHL runs, so a per-run ratio exists only for the converted ones.
+            conv_ratio = (float(np.mean(f_w[:, j2]) / mn) if j2 is not None and mn > 0
+                          else float("nan"))
             direct_ratio = md / mn if mn > 0 else float("nan")
             box_groups[task] = {"NcHL": f_nchl, "WNcHL": f_direct}
             pvals[task] = mwu.pvalue
@@ -147,6 +150,8 @@ def run(budget: Budget, out: Path, ex: Execution, settings: Settings = Settings(
                     title=f"RQ2: NcHL vs WNcHL (M_w = {settings.mw_direct}) test scores")
         sections += [
             f"## WNcHL trained directly with M_w = {settings.mw_direct}", "",
+            "F ratios are ratios of means over runs (F_WNcHL mean / F_NcHL mean), for the "
+            "converted and the directly trained WNcHL alike.", "",
             md_table(["task", "F NcHL", "F WNcHL", "F ratio converted", "F ratio trained",
                       "Mann-Whitney p", "method"], direct_rows),
             "![fitness trend](rq2_fitness_trend.png) ![boxes](rq2_boxes.png)", "",

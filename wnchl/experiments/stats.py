@@ -213,8 +213,8 @@ def mannwhitneyu(x: object, y: object, method: str = "auto") -> MannWhitneyResul
         n = n1 + n2
         tie_term = float((tie_sizes.astype(np.float64) ** 3 - tie_sizes).sum())
         s = math.sqrt(n1 * n2 / 12.0 * ((n + 1) - tie_term / (n * (n - 1))))
-        z = (u - n1 * n2 / 2.0 - 0.5) / s if s > 0 else math.inf
-        p = norm_sf(z)
+        # Every value tied (s = 0): U = n1·n2/2 exactly, no evidence of a difference.
+        p = norm_sf((u - n1 * n2 / 2.0 - 0.5) / s) if s > 0 else 0.5
     else:
         raise WnchlError(f"method must be auto, exact or asymptotic, got {method!r}")
     return MannWhitneyResult(u1, min(1.0, 2.0 * p), method)
