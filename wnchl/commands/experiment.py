@@ -56,6 +56,8 @@ def run(args: argparse.Namespace) -> int:
     settings = mod.Settings()
     if args.tasks:
         tasks = tuple(t.strip() for t in args.tasks.split(",") if t.strip())
+        if not tasks:
+            raise WnchlError(f"--tasks {args.tasks!r} names no task")
         known = getattr(settings, "tasks", None)
         if known is None:
             raise WnchlError(f"{args.name} has no task list; drop --tasks")
@@ -67,6 +69,11 @@ def run(args: argparse.Namespace) -> int:
         if not hasattr(settings, "direct"):
             raise WnchlError("--no-direct only applies to rq2")
         settings = replace(settings, direct=False)
-    report = mod.run(budget, Path(args.out), ex, settings)
+    out = Path(args.out)
+    try:  # fail now, not after hours of training, if the results cannot be written
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise WnchlError(f"--out {args.out}: {exc.strerror}") from None
+    report = mod.run(budget, out, ex, settings)
     print(f"report: {report}")
     return 0

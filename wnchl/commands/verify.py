@@ -52,6 +52,9 @@ def run(args: argparse.Namespace) -> int:
         raise WnchlError(f"--episodes must be >= 1, got {args.episodes}")
     if args.max_steps is not None and args.max_steps < 1:
         raise WnchlError(f"--max-steps must be >= 1, got {args.max_steps}")
+    if args.activation_dtype != "float" and not args.target:
+        raise WnchlError("--activation-dtype applies to a --target run; add --target host "
+                         "to check a quantised export on this machine")
     policy = wnchl.load_policy(policy_path(args.policy))
     if args.target:
         return _run_target(args, policy)
