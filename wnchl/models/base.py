@@ -120,7 +120,6 @@ class PlasticBase:
         self.n_out = self.net.sizes[-1]
         self._acts: list[np.ndarray] = []
         self._pre: list[np.ndarray | None] = []
-        self._flat = False  # whether _acts / _pre hold 1-D vectors (single fast path)
 
     # --- public interface --------------------------------------------------------
     def reset(self) -> None:
@@ -133,11 +132,8 @@ class PlasticBase:
             raise WnchlError(f"observation must have shape {want}, got {x.shape}")
         a0 = np.tanh(x) if self.input_activation == "tanh" else x.copy()
         a0 = quantize(a0, self.activation_dtype)
-        if not self.batched and self._has_single_path():
-            # P = 1 fast path on 1-D vectors: same arithmetic, fewer numpy calls.
-            self._flat = True
+        if self._flat:
             return self._step1(a0)
-        self._flat = False
         out = self._step(a0.reshape(self.population, self.n_in))
         return out if self.batched else out[0]
 
@@ -156,6 +152,12 @@ class PlasticBase:
         return [None if p is None else p[0] for p in self._pre]
 
     # --- for subclasses ----------------------------------------------------------
+    @property
+    def _flat(self) -> bool:
+        """Single controller with a P = 1 fast path on 1-D vectors (same arithmetic, fewer
+        numpy calls); its activations and pre-activations are then stored 1-D."""
+        return not self.batched and self._has_single_path()
+
     def _act(self, z: np.ndarray) -> np.ndarray:
         """tanh, then rounding to the stored-activation format."""
         return quantize(np.tanh(z), self.activation_dtype)
