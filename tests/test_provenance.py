@@ -121,10 +121,14 @@ def test_wandb_offline_logs_the_same_records(tmp_path: Path, monkeypatch) -> Non
     pytest.importorskip(
         "wandb", reason="the W&B extra is not installed: pip install 'wnchl[wandb]'"
     )
-    monkeypatch.setenv("WANDB_MODE", "offline")
+    monkeypatch.setenv("WANDB_MODE", "offline")  # nothing leaves the machine
     monkeypatch.setenv("WANDB_SILENT", "true")
+    monkeypatch.setenv("WANDB_ERROR_REPORTING", "false")
     run = tmp_path / "run"
     train(_cfg(run, wandb=True), progress="off")
+    import wandb
+
+    wandb.teardown()  # finish() may return before wandb-core's writer has flushed the file
     (offline,) = list((run / "wandb").glob("offline-run-*"))
     (records,) = list(offline.glob("run-*.wandb"))  # the run's records, as W&B would sync them
     data = records.read_bytes()

@@ -3,7 +3,8 @@
 A :class:`Task` bundles the preset's layer sizes and fixed η (if any) with a
 factory for environments and a factory for fitness trackers. Environments follow
 Gymnasium's contract (``reset(seed=, options=) -> obs, info``;
-``step(a) -> obs, reward, terminated, truncated, info``) without depending on it.
+``step(a) -> obs, reward, terminated, truncated, info``); the built-in ones (Ant, VSR)
+are ``gymnasium.Env`` subclasses (:mod:`wnchl.gym_envs`), a plugin's env need not be.
 """
 
 from __future__ import annotations
