@@ -34,6 +34,11 @@
  *                      [0, N - n_L), B for [n_0, N) indexed g - n_0, C and D for all
  *   WNCHL_EA .. WNCHL_ED   HL: η·A .. η·D per synapse
  *   WNCHL_W0           defined: the initial weights per synapse (HL, NcHL)
+ *   WNCHL_JAM          optional, default 1: HL / NcHL rows of W per pass (below); 0 for
+ *                      the smallest code. Never changes a result bit.
+ *   WNCHL_TANH_PASS, WNCHL_PRE_BY_SLOT, WNCHL_POST_BLOCK   optional: WNcHL loop layouts
+ *                      (below), on by default where there are vector units and caches.
+ *                      None changes a result bit.
  *
  * Neurons are numbered layer by layer (inputs first); a layer maps neurons
  * [pre, pre + n_in) to [pre + n_in, pre + n_in + n_out). Synapses are numbered layer by
@@ -91,6 +96,65 @@
 #define WNCHL_INLINE static inline __attribute__((always_inline))
 #else
 #define WNCHL_INLINE static inline
+#endif
+
+/* The arrays a layer loop reads and the one it writes are disjoint (slices of act, the
+ * weights): saying so with restrict on the parameters of the inner functions lets the
+ * compiler keep values in registers and vectorise without run-time overlap checks
+ * (gcc keeps the restrict of an inlined function's parameters). */
+#if defined(__cplusplus)
+#define WNCHL_RESTRICT __restrict
+#else
+#define WNCHL_RESTRICT restrict
+#endif
+
+/* WNCHL_JAM 1: the HL / NcHL row loops take 4 (forward) or 2 (update) rows of W per
+ * pass, so y or the post-neuron values are loaded once per 4 or 2 rows instead of once
+ * per row. Every weight and every sum is still computed by the same operations in the
+ * same order (the same bits either way); only the loads and the loop overhead change.
+ * Fewer instructions on every target measured (docs/targets.md: Cortex-M4 -21 %,
+ * Cortex-M0+ and AVR -4 % for NcHL), so it is on everywhere; 0 gives the smallest code
+ * (NcHL on AVR: 2 kB less flash, 40 B less stack). */
+#ifndef WNCHL_JAM
+#define WNCHL_JAM 1
+#endif
+
+/* The WNcHL switches below reorder loops for a CPU with vector units and data caches (x86
+ * with SSE2, Arm with NEON, ...); on the microcontrollers (no vector unit, no data cache)
+ * they would add loads and stores and save nothing, so there they default to off. None
+ * of them changes a result bit (same operations, same order): the tests build both ways. */
+#if defined(__SSE2__) || defined(_M_X64) || defined(__ARM_NEON) || defined(__ALTIVEC__)       \
+    || defined(__riscv_vector)
+#define WNCHL_VECTOR_CPU 1
+#else
+#define WNCHL_VECTOR_CPU 0
+#endif
+
+/* WNCHL_TANH_PASS 1: the post loop stores z / 2 and a second pass takes the tanh, so the
+ * loop that forms z has no call in it and vectorises (the stored z / 2 is exact). Real
+ * stored activations only (a Q7 / Q15 slot cannot hold z). */
+#ifndef WNCHL_TANH_PASS
+#define WNCHL_TANH_PASS (WNCHL_VECTOR_CPU && WNCHL_QBITS == 0)
+#endif
+
+/* WNCHL_PRE_BY_SLOT 1: the pre sums are formed slot by slot, each window row read in
+ * order and its 4 sums kept in registers, instead of all 4·M_w + 4 sums being updated
+ * for every pre neuron while M_w rows are read with a stride of N (which stops fitting
+ * in L1 as M_w grows: 1.8x faster at M_w = 128 on the host). */
+#ifndef WNCHL_PRE_BY_SLOT
+#define WNCHL_PRE_BY_SLOT WNCHL_VECTOR_CPU
+#endif
+
+/* WNCHL_POST_BLOCK B > 0: the post neurons are taken B at a time with the slots inside,
+ * so each window row is read B values at a time instead of one value per neuron with a
+ * stride of N. Pays from M_w ~ 16 (M_w = 1000: 1.6x faster than the pre sums by slot
+ * alone); below, the neuron-by-neuron loop with its slots unrolled is faster. */
+#ifndef WNCHL_POST_BLOCK
+#if WNCHL_VECTOR_CPU && defined(WNCHL_MW) && WNCHL_MW >= 16
+#define WNCHL_POST_BLOCK 16
+#else
+#define WNCHL_POST_BLOCK 0
+#endif
 #endif
 
 /* ---- reset ------------------------------------------------------------------------ */
@@ -152,6 +216,43 @@ WNCHL_INLINE WNCHL_REAL wnchl_window_count(const WNCHL_STATE *s)
     return (WNCHL_REAL)s->filled;
 }
 
+#if WNCHL_POST_BLOCK > 0
+/* The post neurons [h0, h0 + nb) of the low-rank forward (nb <= WNCHL_POST_BLOCK): the
+ * same sums as the neuron-by-neuron loop of wnchl_forward, in the same order. */
+WNCHL_INLINE void wnchl_post_block(WNCHL_STATE *s, const WNCHL_REAL *sum, WNCHL_REAL kr,
+    WNCHL_INDEX h0, WNCHL_INDEX nb)
+{
+    WNCHL_REAL z[WNCHL_POST_BLOCK], qsum[WNCHL_POST_BLOCK];
+    WNCHL_INDEX j, k;
+    for (j = 0u; j < nb; ++j) {
+        const WNCHL_INDEX h = h0 + j;
+        z[j] = kr * WNCHL_RD(WNCHL_D, h) * (sum[2] + WNCHL_ETA(h) * sum[3]);
+        qsum[j] = WNCHL_R(0.0);
+    }
+    for (k = 0u; k < WNCHL_MW; ++k) {
+        const WNCHL_ACT *const row = s->window[k] + h0;
+        for (j = 0u; j < nb; ++j) {
+            const WNCHL_INDEX h = h0 + j;
+            const WNCHL_REAL e = WNCHL_ETA(h);
+            const WNCHL_REAL q = WNCHL_LD(row[j]);
+            z[j] += sum[4u + 4u * k] + e * sum[5u + 4u * k]
+                + WNCHL_RD(WNCHL_C, h) * q * (sum[6u + 4u * k] + e * sum[7u + 4u * k]);
+            qsum[j] += q;
+        }
+    }
+    for (j = 0u; j < nb; ++j) {
+        const WNCHL_INDEX h = h0 + j;
+        const WNCHL_REAL zh = z[j]
+            + WNCHL_RD(WNCHL_B, h - WNCHL_N_IN) * qsum[j] * (sum[0] + WNCHL_ETA(h) * sum[1]);
+#if WNCHL_TANH_PASS
+        s->act[h] = WNCHL_R(0.5) * zh;
+#else
+        s->act[h] = WNCHL_ST(WNCHL_TANH(WNCHL_R(0.5) * zh));
+#endif
+    }
+}
+#endif
+
 /* Low-rank identity (docs/models.md): O(M_w (n_in + n_out)) work, no weight is ever
  * formed. sum[0..3] = S_1, T_1, S_D, T_D; sum[4+4k..7+4k] = S_A^k, T_A^k, S_C^k, T_C^k.
  * Slots not yet filled hold zeros and add nothing, except to the D term, which counts
@@ -164,6 +265,40 @@ WNCHL_INLINE void wnchl_forward(
     const WNCHL_INDEX post = pre + n_in;
     WNCHL_REAL sum[4u * WNCHL_MW + 4u];
     WNCHL_INDEX i, j, k;
+#if WNCHL_PRE_BY_SLOT
+    for (k = 0u; k < 4u; ++k) {
+        sum[k] = WNCHL_R(0.0);
+    }
+    for (i = 0u; i < n_in; ++i) {
+        const WNCHL_INDEX g = pre + i;
+        const WNCHL_REAL x = WNCHL_LD(a[g]);
+        const WNCHL_REAL e = WNCHL_ETA(g);
+        const WNCHL_REAL dx = WNCHL_RD(WNCHL_D, g) * x;
+        sum[0] += e * x;
+        sum[1] += x;
+        sum[2] += e * dx;
+        sum[3] += dx;
+    }
+    for (k = 0u; k < WNCHL_MW; ++k) {
+        const WNCHL_ACT *const row = s->window[k];
+        WNCHL_REAL sa = WNCHL_R(0.0), ta = WNCHL_R(0.0), sc = WNCHL_R(0.0), tc = WNCHL_R(0.0);
+        for (i = 0u; i < n_in; ++i) {
+            const WNCHL_INDEX g = pre + i;
+            const WNCHL_REAL e = WNCHL_ETA(g);
+            const WNCHL_REAL px = WNCHL_LD(row[g]) * WNCHL_LD(a[g]);
+            const WNCHL_REAL apx = WNCHL_RD(WNCHL_A, g) * px;
+            const WNCHL_REAL cpx = WNCHL_RD(WNCHL_C, g) * px;
+            sa += e * apx;
+            ta += apx;
+            sc += e * cpx;
+            tc += cpx;
+        }
+        sum[4u + 4u * k] = sa;
+        sum[5u + 4u * k] = ta;
+        sum[6u + 4u * k] = sc;
+        sum[7u + 4u * k] = tc;
+    }
+#else
     for (k = 0u; k < 4u * WNCHL_MW + 4u; ++k) {
         sum[k] = WNCHL_R(0.0);
     }
@@ -188,6 +323,17 @@ WNCHL_INLINE void wnchl_forward(
             sum[7u + 4u * k] += cpx;
         }
     }
+#endif
+    /* a[h] is not read again in this layer (the pre sums are complete), so it can take
+     * the pre-activation, or at once the activation (rounded for Q7 / Q15). */
+#if WNCHL_POST_BLOCK > 0
+    for (j = 0u; j + WNCHL_POST_BLOCK <= n_out; j += WNCHL_POST_BLOCK) {
+        wnchl_post_block(s, sum, kr, post + j, WNCHL_POST_BLOCK);
+    }
+    if (j < n_out) {
+        wnchl_post_block(s, sum, kr, post + j, n_out - j);
+    }
+#else
     for (j = 0u; j < n_out; ++j) {
         const WNCHL_INDEX h = post + j;
         const WNCHL_REAL e = WNCHL_ETA(h);
@@ -201,10 +347,18 @@ WNCHL_INLINE void wnchl_forward(
             qsum += q;
         }
         z += WNCHL_RD(WNCHL_B, h - WNCHL_N_IN) * qsum * (sum[0] + e * sum[1]);
-        /* a[h] is not read again in this layer (the pre sums are complete), so the new
-         * activation is stored, and rounded for Q7 / Q15, at once. */
+#if WNCHL_TANH_PASS
+        a[h] = WNCHL_R(0.5) * z;
+#else
         a[h] = WNCHL_ST(WNCHL_TANH(WNCHL_R(0.5) * z));
+#endif
     }
+#endif
+#if WNCHL_TANH_PASS
+    for (j = 0u; j < n_out; ++j) {
+        a[post + j] = WNCHL_TANH(a[post + j]);
+    }
+#endif
 }
 
 #elif defined(WNCHL_MODEL_WNCHL)
@@ -263,26 +417,48 @@ WNCHL_INLINE void wnchl_forward(
 }
 
 #else
-/* HL / NcHL: a_post = tanh(a_pre W), row by row of W (contiguous reads). */
-WNCHL_INLINE void wnchl_forward(
-    WNCHL_STATE *s, WNCHL_INDEX pre, WNCHL_INDEX n_in, WNCHL_INDEX n_out, WNCHL_INDEX w_off)
+/* HL / NcHL: y = tanh(x W), row by row of W. The inner loop streams one row of W and
+ * y (contiguous) and every y_j still sums over i in order, so the compiler vectorises
+ * it across j without reordering any sum: the same bits at every vector width. */
+WNCHL_INLINE void wnchl_forward_rows(const WNCHL_REAL *WNCHL_RESTRICT x,
+    const WNCHL_REAL *WNCHL_RESTRICT w, WNCHL_REAL *WNCHL_RESTRICT y, WNCHL_INDEX n_in,
+    WNCHL_INDEX n_out)
 {
-    const WNCHL_ACT *const x = s->act + pre;
-    WNCHL_ACT *const y = s->act + pre + n_in;
     WNCHL_INDEX i, j;
     for (j = 0u; j < n_out; ++j) {
         y[j] = WNCHL_R(0.0);
     }
-    for (i = 0u; i < n_in; ++i) {
-        const WNCHL_REAL xi = x[i];
-        const WNCHL_REAL *const w = s->w + w_off + i * n_out;
+#if WNCHL_JAM
+    const WNCHL_INDEX n_jam = n_in - n_in % 4u;
+    for (i = 0u; i < n_jam; i += 4u) {
+        const WNCHL_REAL x0 = x[i], x1 = x[i + 1u], x2 = x[i + 2u], x3 = x[i + 3u];
+        const WNCHL_REAL *const w0 = w + i * n_out;
+        const WNCHL_REAL *const w1 = w0 + n_out;
+        const WNCHL_REAL *const w2 = w1 + n_out;
+        const WNCHL_REAL *const w3 = w2 + n_out;
         for (j = 0u; j < n_out; ++j) {
-            y[j] += xi * w[j];
+            y[j] = y[j] + x0 * w0[j] + x1 * w1[j] + x2 * w2[j] + x3 * w3[j];
+        }
+    }
+#else
+    const WNCHL_INDEX n_jam = 0u;
+#endif
+    for (i = n_jam; i < n_in; ++i) {
+        const WNCHL_REAL xi = x[i];
+        const WNCHL_REAL *const wi = w + i * n_out;
+        for (j = 0u; j < n_out; ++j) {
+            y[j] += xi * wi[j];
         }
     }
     for (j = 0u; j < n_out; ++j) {
         y[j] = WNCHL_TANH(y[j]);
     }
+}
+
+WNCHL_INLINE void wnchl_forward(
+    WNCHL_STATE *s, WNCHL_INDEX pre, WNCHL_INDEX n_in, WNCHL_INDEX n_out, WNCHL_INDEX w_off)
+{
+    wnchl_forward_rows(s->act + pre, s->w + w_off, s->act + pre + n_in, n_in, n_out);
 }
 #endif
 
@@ -307,38 +483,68 @@ WNCHL_INLINE void wnchl_push_window(WNCHL_STATE *s)
 
 #elif defined(WNCHL_MODEL_NCHL)
 /* NcHL, one layer: Δw_ij = η_ij (A_i p_i + B_j q_j + C_i C_j p_i q_j + D_i D_j) with
- * η_ij = (η_i + η_j) / 2, from this step's activations; they act from the next step. */
-WNCHL_INLINE void wnchl_update(
-    WNCHL_STATE *s, WNCHL_INDEX pre, WNCHL_INDEX n_in, WNCHL_INDEX n_out, WNCHL_INDEX w_off)
+ * η_ij = (η_i + η_j) / 2, from this step's activations; they act from the next step.
+ * Row by row of W (contiguous in j: vectorised across j, each w_ij computed alone). */
+WNCHL_INLINE void wnchl_update_rows(const WNCHL_ACT *WNCHL_RESTRICT a,
+    WNCHL_REAL *WNCHL_RESTRICT w, WNCHL_INDEX pre, WNCHL_INDEX n_in, WNCHL_INDEX n_out)
 {
-    const WNCHL_ACT *const a = s->act;
     const WNCHL_INDEX post = pre + n_in;
     WNCHL_INDEX i, j;
-    for (i = 0u; i < n_in; ++i) {
+#if WNCHL_JAM
+    const WNCHL_INDEX n_jam = n_in - n_in % 2u;
+    for (i = 0u; i < n_jam; i += 2u) {
+        const WNCHL_INDEX g = pre + i;
+        const WNCHL_REAL p0 = WNCHL_LD(a[g]), p1 = WNCHL_LD(a[g + 1u]);
+        const WNCHL_REAL e0 = WNCHL_ETA(g), e1 = WNCHL_ETA(g + 1u);
+        const WNCHL_REAL ap0 = WNCHL_RD(WNCHL_A, g) * p0, ap1 = WNCHL_RD(WNCHL_A, g + 1u) * p1;
+        const WNCHL_REAL cp0 = WNCHL_RD(WNCHL_C, g) * p0, cp1 = WNCHL_RD(WNCHL_C, g + 1u) * p1;
+        const WNCHL_REAL d0 = WNCHL_RD(WNCHL_D, g), d1 = WNCHL_RD(WNCHL_D, g + 1u);
+        WNCHL_REAL *const w0 = w + i * n_out;
+        WNCHL_REAL *const w1 = w0 + n_out;
+        for (j = 0u; j < n_out; ++j) {
+            const WNCHL_INDEX h = post + j;
+            const WNCHL_REAL q = WNCHL_LD(a[h]);
+            const WNCHL_REAL eh = WNCHL_ETA(h);
+            const WNCHL_REAL bq = WNCHL_RD(WNCHL_B, h - WNCHL_N_IN) * q;
+            const WNCHL_REAL ch = WNCHL_RD(WNCHL_C, h), dh = WNCHL_RD(WNCHL_D, h);
+            w0[j] += WNCHL_R(0.5) * (e0 + eh) * (ap0 + bq + cp0 * ch * q + d0 * dh);
+            w1[j] += WNCHL_R(0.5) * (e1 + eh) * (ap1 + bq + cp1 * ch * q + d1 * dh);
+        }
+    }
+#else
+    const WNCHL_INDEX n_jam = 0u;
+#endif
+    for (i = n_jam; i < n_in; ++i) {
         const WNCHL_INDEX g = pre + i;
         const WNCHL_REAL p = WNCHL_LD(a[g]);
         const WNCHL_REAL ei = WNCHL_ETA(g);
         const WNCHL_REAL ap = WNCHL_RD(WNCHL_A, g) * p;
         const WNCHL_REAL cp = WNCHL_RD(WNCHL_C, g) * p;
         const WNCHL_REAL di = WNCHL_RD(WNCHL_D, g);
-        WNCHL_REAL *const w = s->w + w_off + i * n_out;
+        WNCHL_REAL *const wi = w + i * n_out;
         for (j = 0u; j < n_out; ++j) {
             const WNCHL_INDEX h = post + j;
             const WNCHL_REAL q = WNCHL_LD(a[h]);
-            w[j] += WNCHL_R(0.5) * (ei + WNCHL_ETA(h))
+            wi[j] += WNCHL_R(0.5) * (ei + WNCHL_ETA(h))
                 * (ap + WNCHL_RD(WNCHL_B, h - WNCHL_N_IN) * q
                     + cp * WNCHL_RD(WNCHL_C, h) * q + di * WNCHL_RD(WNCHL_D, h));
         }
     }
 }
 
-#else
-/* HL, one layer: Δw_ij = ηA_ij p_i + ηB_ij q_j + ηC_ij p_i q_j + ηD_ij (the products
- * stored per synapse), from this step's activations; they act from the next step. */
 WNCHL_INLINE void wnchl_update(
     WNCHL_STATE *s, WNCHL_INDEX pre, WNCHL_INDEX n_in, WNCHL_INDEX n_out, WNCHL_INDEX w_off)
 {
-    const WNCHL_ACT *const a = s->act;
+    wnchl_update_rows(s->act, s->w + w_off, pre, n_in, n_out);
+}
+
+#else
+/* HL, one layer: Δw_ij = ηA_ij p_i + ηB_ij q_j + ηC_ij p_i q_j + ηD_ij (the products
+ * stored per synapse), from this step's activations; they act from the next step. */
+WNCHL_INLINE void wnchl_update_rows(const WNCHL_ACT *WNCHL_RESTRICT a,
+    WNCHL_REAL *WNCHL_RESTRICT w, WNCHL_INDEX pre, WNCHL_INDEX n_in, WNCHL_INDEX n_out,
+    WNCHL_INDEX w_off)
+{
     const WNCHL_INDEX post = pre + n_in;
     WNCHL_INDEX i, j;
     for (i = 0u; i < n_in; ++i) {
@@ -346,13 +552,19 @@ WNCHL_INLINE void wnchl_update(
         const WNCHL_INDEX base = w_off + i * n_out;
         const WNCHL_REAL *const ea = WNCHL_EA + base, *const eb = WNCHL_EB + base;
         const WNCHL_REAL *const ec = WNCHL_EC + base, *const ed = WNCHL_ED + base;
-        WNCHL_REAL *const w = s->w + base;
+        WNCHL_REAL *const wi = w + base;
         for (j = 0u; j < n_out; ++j) {
             const WNCHL_REAL q = WNCHL_LD(a[post + j]);
-            w[j] += WNCHL_RD(ea, j) * p + WNCHL_RD(eb, j) * q + WNCHL_RD(ec, j) * (p * q)
+            wi[j] += WNCHL_RD(ea, j) * p + WNCHL_RD(eb, j) * q + WNCHL_RD(ec, j) * (p * q)
                 + WNCHL_RD(ed, j);
         }
     }
+}
+
+WNCHL_INLINE void wnchl_update(
+    WNCHL_STATE *s, WNCHL_INDEX pre, WNCHL_INDEX n_in, WNCHL_INDEX n_out, WNCHL_INDEX w_off)
+{
+    wnchl_update_rows(s->act, s->w, pre, n_in, n_out, w_off);
 }
 #endif
 

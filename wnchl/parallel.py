@@ -2,38 +2,38 @@
 
 Every backend has ``evaluate(genomes, seeds) -> list[EvalResult]`` (one result per
 genome, in order) and ``close()``. Workers hold one :class:`~wnchl.evaluate.Evaluator`
-each (one simulator world, built once and reused); the population is split into
-chunks of consecutive genomes. Each genome's result depends only on the genome
-and its episode seeds, so every backend and worker count gives bitwise the same
-fitness as serial evaluation.
+each (one simulator world, built once and reused); the process pool hands out one
+genome at a time, Ray chunks of consecutive genomes. Each genome's result depends
+only on the genome and its episode seeds, so every backend and worker count gives
+bitwise the same fitness as serial evaluation.
 """
 
 from __future__ import annotations
 
 import math
-import multiprocessing as mp
 import os
-import signal
 import sys
 from typing import Any
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from wnchl.errors import ConfigError, WnchlError
 from wnchl.evaluate import EvalResult, EvalSpec, Evaluator
-from wnchl.parentwatch import die_with_parent
+from wnchl.pool import WorkerPool, single_thread_blas
 
 BACKENDS = ("serial", "process", "ray")
 
 
 def _chunks(n: int, workers: int, per_worker: int = 4) -> list[range]:
-    """Consecutive index ranges, ~``per_worker`` per worker (to even out uneven episodes)."""
+    """Consecutive index ranges, ~``per_worker`` per worker (Ray: fewer, larger calls)."""
     size = max(1, math.ceil(n / (workers * per_worker)))
     return [range(i, min(n, i + size)) for i in range(0, n, size)]
 
 
 class SerialBackend:
-    """Evaluate in this process with one env."""
+    """Evaluate in this process with one env, on one core (BLAS limited to one thread
+    while it evaluates, as in a pool worker: 1 worker means 1 core)."""
 
     name = "serial"
     workers = 1
@@ -42,7 +42,8 @@ class SerialBackend:
         self.evaluator = Evaluator(spec)
 
     def evaluate(self, genomes: np.ndarray, seeds: list[list[int]]) -> list[EvalResult]:
-        return [self.evaluator.evaluate(g, s) for g, s in zip(genomes, seeds, strict=True)]
+        with threadpool_limits(1):
+            return [self.evaluator.evaluate(g, s) for g, s in zip(genomes, seeds, strict=True)]
 
     def close(self) -> None:
         self.evaluator.close()
@@ -50,65 +51,31 @@ class SerialBackend:
 
 # --- local process pool ------------------------------------------------------------
 
-_WORKER: Evaluator | None = None
 
-
-def single_thread_blas() -> None:
-    """Limit BLAS to one thread in this process: N workers x N BLAS threads on N cores
-    oversubscribe them (measured: 2 workers slower than 1 on the Ant). Needs threadpoolctl;
-    without it the env vars OPENBLAS_NUM_THREADS=1 / OMP_NUM_THREADS=1 do the same."""
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:
-        return
-    threadpool_limits(1)
-
-
-def _init_worker(spec: EvalSpec) -> None:
-    global _WORKER
-    # Ctrl-C goes to the whole process group; the parent alone handles it.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    die_with_parent()
-    single_thread_blas()
-    _WORKER = Evaluator(spec)
-
-
-def _eval_chunk(job: tuple[np.ndarray, list[list[int]]]) -> list[EvalResult]:
-    genomes, seeds = job
-    assert _WORKER is not None
-    return [_WORKER.evaluate(g, s) for g, s in zip(genomes, seeds, strict=True)]
-
-
-def _mp_context() -> mp.context.BaseContext:
-    # fork keeps tasks registered at run time (plugins, tests) visible in workers and
-    # starts fast; the parent never holds a physics world, so forking is safe.
-    methods = mp.get_all_start_methods()
-    return mp.get_context("fork" if "fork" in methods and sys.platform != "darwin" else "spawn")
+def _eval_one(ev: Evaluator, job: tuple[np.ndarray, list[int]]) -> EvalResult:
+    return ev.evaluate(*job)
 
 
 class ProcessBackend:
-    """A local pool of ``workers`` processes, each with its own env, reused across generations."""
+    """A local pool of ``workers`` processes, each with its own env, reused across generations.
+
+    Genomes are handed out one at a time to whichever worker is free, so episodes of
+    very different lengths (a fall after 20 steps, a full 1000) leave no worker idle
+    but for the last genome.
+    """
 
     name = "process"
 
     def __init__(self, spec: EvalSpec, workers: int) -> None:
         self.workers = int(workers)
-        self._pool = _mp_context().Pool(self.workers, initializer=_init_worker, initargs=(spec,))
+        self._pool = WorkerPool(self.workers, Evaluator, spec)
 
     def evaluate(self, genomes: np.ndarray, seeds: list[list[int]]) -> list[EvalResult]:
         genomes = np.asarray(genomes, dtype=np.float64)
-        jobs = [
-            (genomes[r.start : r.stop], seeds[r.start : r.stop])
-            for r in _chunks(len(genomes), self.workers)
-        ]
-        out: list[EvalResult] = []
-        for part in self._pool.map(_eval_chunk, jobs, chunksize=1):
-            out.extend(part)
-        return out
+        return self._pool.map(_eval_one, list(zip(genomes, seeds, strict=True)))
 
     def close(self) -> None:
-        self._pool.terminate()
-        self._pool.join()
+        self._pool.close()
 
 
 # --- Ray ------------------------------------------------------------------------------
