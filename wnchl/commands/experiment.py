@@ -16,7 +16,8 @@ Its reports land in ``OUT/<stage>.md``; see :mod:`wnchl.experiments.learning`.
 
 ``--progress`` (default auto): on a terminal, one bar over the generations of the
 experiment's training runs (a reused run counts as done); off a terminal, each run's
-per-generation lines.
+per-generation lines. ``learning`` prints one ``[i/N]`` line per run and mark instead
+(no bar yet, whatever ``--progress`` says).
 """
 
 from __future__ import annotations
