@@ -140,7 +140,7 @@ PROBES = [
     (lambda: _good().controller("x"), "dtype must be float32 or float64"),
     (lambda: _good().with_model("wnchl", mw="a"), "mw must be an integer"),
     (lambda: wnchl.make_task(None), "task name must be a str"),
-    (lambda: wnchl.make_task("ant-medium", max_steps="x"), "task ant-medium: bad option"),
+    (lambda: wnchl.make_task("ant-medium", max_steps="x"), "ant-medium: max_steps must be an int"),
     (lambda: wnchl.register_task(5, None), "name must be a non-empty str"),
     (lambda: make_strategy("es1", popsize="x"), "pop must be an integer"),
     (lambda: make_strategy("es1", popsize=10**12), "pop must be <= 100000"),
@@ -153,6 +153,12 @@ PROBES = [
     (lambda: export_policy(_good(), None, measure=False), "out_dir must be a file name"),
     (lambda: export_policy(_good(), "x", model="wnchl", mw=10**9, measure=False), "mw must be"),
     (lambda: _good().save(None), "path must be a file name"),
+    (lambda: _good().controller().step("abc"), r"observation must be \(3,\) real numbers"),
+    (lambda: _good().controller().step([[1, 2], [3]]), "observation must be"),
+    (lambda: make_strategy("es1", dim="x"), "dim .* must be an integer"),
+    (lambda: make_strategy("pgpe", dim=0), "dim .* must be >= 1"),
+    (lambda: wnchl.make_task("ant-medium", max_steps=-1), "ant-medium: max_steps must be >= 1"),
+    (lambda: wnchl.make_task("vsr-worm-high", episode_steps="x"), "episode_steps must be an"),
 ]
 
 

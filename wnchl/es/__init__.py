@@ -12,7 +12,7 @@ from wnchl.es.es2 import ES2
 from wnchl.es.openai_es import OpenAIES
 from wnchl.es.pgpe import PGPE
 from wnchl.es.random import RandomSearch, random_policies
-from wnchl.limits import check_strategy_params
+from wnchl.limits import check_strategy_params, integer
 
 # name -> (class, fixed keyword arguments, hyper-parameters a user may set)
 _REGISTRY: dict[str, tuple[type, dict[str, Any], set[str]]] = {
@@ -67,6 +67,8 @@ def make_strategy(name: str, *, dim: int | None = None, **params: Any) -> Strate
     ``dim`` (the genome size) resolves defaults that depend on it (CMA-ES popsize).
     Which hyper-parameters each strategy takes: see ``_REGISTRY`` and docs/strategies.md.
     """
+    if dim is not None:
+        dim = integer("dim (the genome size)", dim, lo=1, error=ConfigError)
     p = {k: v for k, v in params.items() if v is not None}
     check_strategy_params(p)
     if name not in _REGISTRY:

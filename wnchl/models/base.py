@@ -120,11 +120,14 @@ class PlasticBase:
         self._reset()
 
     def step(self, obs: np.ndarray) -> np.ndarray:
-        if self.dtype == np.float32 and getattr(obs, "dtype", None) != np.float32:
-            with np.errstate(over="ignore"):  # beyond float32: inf, then counted as bad
+        try:
+            if self.dtype == np.float32 and getattr(obs, "dtype", None) != np.float32:
+                with np.errstate(over="ignore"):  # beyond float32: inf, then counted as bad
+                    x = np.asarray(obs, dtype=self.dtype)
+            else:
                 x = np.asarray(obs, dtype=self.dtype)
-        else:
-            x = np.asarray(obs, dtype=self.dtype)
+        except (TypeError, ValueError) as e:  # strings, objects, ragged lists
+            raise WnchlError(f"observation must be {self._obs_shape} real numbers: {e}") from None
         if x.shape != self._obs_shape:
             raise WnchlError(f"observation must have shape {self._obs_shape}, got {x.shape}")
         if np.isfinite(x).all():

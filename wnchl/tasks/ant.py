@@ -65,6 +65,7 @@ from typing import Any
 import numpy as np
 
 from wnchl.errors import WnchlError
+from wnchl.limits import MAX_INT, integer
 from wnchl.tasks.base import Task, register_task
 
 DT = 0.0165  # one env step = one stepSimulation of 4 substeps of 0.0165/4 s
@@ -494,7 +495,7 @@ def make_ant_task(
         raise WnchlError(f"task {name}: unknown option(s) {sorted(kwargs)}")
     if hidden is not None:
         raise WnchlError(f"task {name}: hidden applies to gym: tasks; the Ant presets fix sizes")
-    limit = int(max_steps)
+    limit = integer(f"task {name}: max_steps", max_steps, lo=1, hi=MAX_INT, error=WnchlError)
     return Task(
         name=name,
         sizes=PRESETS[name],

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from wnchl.errors import WnchlError
+from wnchl.limits import MAX_INT, integer
 from wnchl.tasks.base import ReturnFitness, Task, register_task
 
 PREFIX = "gym:"
@@ -139,6 +140,8 @@ def make_gym_task(
 ) -> Task:
     """Build the task ``gym:<id>``: sizes ``(obs, *hidden, act)``, η evolved, return fitness."""
     env_id = name[len(PREFIX) :]
+    if max_steps is not None:
+        max_steps = integer("max_steps", max_steps, lo=1, hi=MAX_INT, error=WnchlError)
     if not env_id:
         raise WnchlError("gym: task needs an environment id, e.g. gym:Pendulum-v1")
     probe = GymEnv(env_id, env_kwargs=env_kwargs)  # validates the id and the spaces now

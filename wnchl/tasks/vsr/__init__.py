@@ -19,6 +19,7 @@ from __future__ import annotations
 from typing import Any
 
 from wnchl.errors import WnchlError
+from wnchl.limits import MAX_INT, integer
 from wnchl.tasks.base import Task, register_task
 from wnchl.tasks.vsr.env import DT, EPISODE_STEPS, ITERATIONS, SUBSTEPS, VSREnv
 from wnchl.tasks.vsr.fitness import DisplacementFitness
@@ -54,9 +55,7 @@ def make_vsr_task(
     """A :class:`Task` for ``robot``: sizes ``(n, n, voxels)``, η = 0.1, displacement fitness."""
     if terrain not in TERRAIN_MODES:
         parse_terrain(terrain)  # raises a clear WnchlError on a bad name
-    if int(episode_steps) < 1:
-        raise WnchlError(f"episode_steps must be >= 1, got {episode_steps}")
-    steps = int(episode_steps)
+    steps = integer("episode_steps", episode_steps, lo=1, hi=MAX_INT, error=WnchlError)
     n = robot.n_inputs
 
     def env_factory(seed: int | None) -> VSREnv:
