@@ -73,6 +73,7 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 
 from wnchl.errors import WnchlError
+from wnchl.limits import MAX_INT, integer
 from wnchl.tasks.ant_signals import ACTIONS, OBSERVATIONS
 from wnchl.tasks.base import Task, register_task
 
@@ -530,7 +531,7 @@ def make_ant_task(
         raise WnchlError(f"task {name}: unknown option(s) {sorted(kwargs)}")
     if hidden is not None:
         raise WnchlError(f"task {name}: hidden applies to gym: tasks; the Ant presets fix sizes")
-    limit = int(max_steps)
+    limit = integer(f"task {name}: max_steps", max_steps, lo=1, hi=MAX_INT, error=WnchlError)
     return Task(
         name=name,
         sizes=PRESETS[name],
