@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import importlib
 import math
-import sys
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -230,25 +229,29 @@ def evaluate_policy(
     *,
     workers: int = 1,
     max_steps: int | None = None,
-    progress: bool = False,
+    progress: Any = None,
 ) -> np.ndarray:
     """Fitness of ``agent`` (a policy, or a controller / baseline) in one episode per seed.
 
     With ``workers > 1`` the episodes run in a :class:`~wnchl.pool.WorkerPool`, one env
     per worker; the result is the same as serial (each episode depends only on its seed).
+    ``progress``: a :class:`wnchl.progress.Progress` told of each finished episode.
     """
+    tick = progress.update if progress is not None else (lambda n=1: None)
+    out: list[float] = []
     if workers <= 1:
         scorer = PolicyScorer(task, agent, max_steps)
         try:
-            it = seeds
-            if progress and sys.stdout.isatty():
-                from tqdm import tqdm
-
-                it = tqdm(seeds, unit="ep", leave=False)
-            return np.array([scorer(s) for s in it])
+            for s in seeds:
+                out.append(scorer(s))
+                tick(1)
+            return np.array(out)
         finally:
             scorer.close()
     from wnchl.pool import WorkerPool
 
     with WorkerPool(workers, PolicyScorer, task, agent, max_steps) as pool:
-        return np.array(pool.map(_score, seeds))
+        for f in pool.imap(_score, seeds):  # in order
+            out.append(f)
+            tick(1)
+        return np.array(out)

@@ -13,6 +13,11 @@ or resumed when the command is run again; tables and figures land in
 (default: screen 10k evaluations x 2 seeds, confirm 25k x 3); ``--arms`` picks the
 arms (e.g. ``pgpe,pgpe[max_speed=0.3]``), ``--runs N`` the seeds per arm of the stage.
 Its reports land in ``OUT/<stage>.md``; see :mod:`wnchl.experiments.learning`.
+
+``--progress`` (default auto): on a terminal, one bar over the generations of the
+experiment's training runs (a reused run counts as done); off a terminal, each run's
+per-generation lines. ``learning`` prints one ``[i/N]`` line per run and mark instead
+(no bar yet, whatever ``--progress`` says).
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ import argparse
 import importlib
 from pathlib import Path
 
+from wnchl.commands.flags import add_progress
 from wnchl.errors import WnchlError
 from wnchl.limits import check_workers
 from wnchl.parallel import BACKENDS
@@ -72,12 +78,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="rq2: only the conversion curve, skip training WNcHL directly",
     )
-    p.add_argument(
-        "--progress",
-        choices=("lines", "off"),
-        default="lines",
-        help="per-run progress lines (default lines)",
-    )
+    add_progress(p)
     p.set_defaults(func=run)
 
 
@@ -165,6 +166,9 @@ def run(args: argparse.Namespace) -> int:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise WnchlError(f"--out {args.out}: {exc.strerror}") from None
-    report = mod.run(budget, out, ex, settings)
+    try:
+        report = mod.run(budget, out, ex, settings)
+    finally:
+        ex.tracker.close()
     print(f"report: {report}")
     return 0

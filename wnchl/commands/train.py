@@ -17,7 +17,7 @@ from wnchl.errors import ConfigError
 from wnchl.es import STRATEGIES
 from wnchl.parallel import BACKENDS
 from wnchl.train import load_config_file, make_config, resume, train
-from wnchl.vocab import MODELS
+from wnchl.vocab import INPUT_ACTIVATIONS, MODELS, PROGRESS, W0_INITS
 
 # (flag, type, help); the config key is the flag without dashes.
 _FLAGS: list[tuple[str, Any, str]] = [
@@ -71,6 +71,16 @@ _FLAGS: list[tuple[str, Any, str]] = [
 ]
 
 
+# The value sets argparse shows and checks (a config file's values are checked by make_config).
+_CHOICES: dict[str, tuple[str, ...]] = {
+    "--model": MODELS,
+    "--es": tuple(STRATEGIES),
+    "--backend": BACKENDS,
+    "--input-activation": INPUT_ACTIVATIONS,
+    "--w0": W0_INITS,
+}
+
+
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "train",
@@ -86,7 +96,20 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--resume", metavar="RUN_DIR", help="continue the run in RUN_DIR exactly")
     for flag, typ, help_ in _FLAGS:
-        p.add_argument(flag, type=typ, default=None, help=help_)
+        p.add_argument(flag, type=typ, default=None, help=help_, choices=_CHOICES.get(flag))
+    p.add_argument(
+        "--tensorboard",
+        action="store_true",
+        default=None,
+        help="also log each generation to RUN/tensorboard (pip install 'wnchl[tensorboard]')",
+    )
+    p.add_argument(
+        "--wandb",
+        action="store_true",
+        default=None,
+        help="also log each generation to Weights & Biases (pip install 'wnchl[wandb]'; "
+        "WANDB_MODE=offline keeps it in RUN/wandb)",
+    )
     p.add_argument(
         "--elite-reeval",
         action="store_true",
@@ -118,7 +141,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--progress",
-        choices=("auto", "bar", "lines", "off"),
+        choices=PROGRESS,
         default="auto",
         help="progress display (auto: a bar on a terminal, lines otherwise)",
     )
@@ -140,6 +163,7 @@ def _parse_task_args(items: list[str]) -> dict[str, Any]:
 
 def cli_values(args: argparse.Namespace) -> dict[str, Any]:
     keys = [f[0][2:].replace("-", "_") for f in _FLAGS] + ["retry", "plugins", "elite_reeval"]
+    keys += ["tensorboard", "wandb"]
     vals = {k: getattr(args, k) for k in keys if getattr(args, k) is not None}
     if args.task_kwargs is not None:
         vals["task_kwargs"] = _parse_task_args(args.task_kwargs)

@@ -1,6 +1,6 @@
 """``wnchl zoo``: the trained policies shipped with the package.
 
-``wnchl zoo`` lists them (``--json``: a list of objects with keys name, task, model,
+``wnchl zoo`` lists them (``--json [FILE]``: a list of objects with keys name, task, model,
 mw, strategy, evaluations, test_mean, test_std); ``zoo:NAME`` works wherever a policy
 path does (``wnchl eval zoo:ant-medium-nchl``, ``export``, ``verify``, ``render``).
 ``wnchl zoo add NAME RUN_DIR`` adds the recommended policy of a learning-study run
@@ -13,7 +13,9 @@ import argparse
 import json
 from pathlib import Path
 
+from wnchl.commands.flags import add_json, emit_json
 from wnchl.errors import WnchlError
+from wnchl.outputs import check_output_file
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -23,7 +25,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--json", action="store_true", help="print the list as JSON")
+    add_json(p, "the list")
     acts = p.add_subparsers(dest="action", metavar="ACTION")
     a = acts.add_parser("add", help="add a learning-study run's recommended policy")
     a.add_argument("name", help="zoo name, e.g. ant-medium-nchl")
@@ -62,9 +64,11 @@ def run(args: argparse.Namespace) -> int:
     if args.action == "add":
         return _add(args)
     items = zoo.entries()
-    if args.json:
-        print(json.dumps([zoo.public(e) for e in items], indent=2))
-        return 0
+    if args.json is not None:
+        dest = args.json if args.json == "-" else check_output_file(args.json, "--json")
+        emit_json(dest, [zoo.public(e) for e in items])
+        if dest == "-":
+            return 0
     if not items:
         print("the zoo is empty")
         return 0

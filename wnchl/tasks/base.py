@@ -3,18 +3,22 @@
 A :class:`Task` bundles the preset's layer sizes and fixed η (if any) with a
 factory for environments and a factory for fitness trackers. Environments follow
 Gymnasium's contract (``reset(seed=, options=) -> obs, info``;
-``step(a) -> obs, reward, terminated, truncated, info``) without depending on it.
+``step(a) -> obs, reward, terminated, truncated, info``); the built-in ones (Ant, VSR)
+are ``gymnasium.Env`` subclasses (:mod:`wnchl.gym_envs`), a plugin's env need not be.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
 from wnchl.errors import ArgumentError, WnchlError
+
+if TYPE_CHECKING:
+    from wnchl.tasks.signals import Signal
 
 
 class Env(Protocol):
@@ -85,6 +89,12 @@ class Task:
         max_steps: episode length limit in control steps.
         dt: control period in seconds (for reporting rates).
         options: extra preset settings (sensor config, terrain, ...), for the record.
+        fitness_unit: what the fitness counts, for axis labels and for keeping apart
+            runs whose fitness values cannot be compared: ``"m"`` (VSR: metres walked),
+            ``"progress"`` (the Ant's progress reward), ``"return"`` (an env's return).
+        observations, actions: what each input / output value is (sensor, unit, range,
+            scaling; :mod:`wnchl.tasks.signals`), in the controller's order; empty when
+            the task does not say (:meth:`signals` then names them by index).
     """
 
     name: str
@@ -95,6 +105,27 @@ class Task:
     max_steps: int = 1000
     dt: float = 1.0
     options: dict[str, Any] = field(default_factory=dict)
+    observations: tuple[Signal, ...] = ()
+    actions: tuple[Signal, ...] = ()
+    fitness_unit: str = "return"
+
+    @property
+    def fitness_label(self) -> str:
+        """An axis label for this task's fitness, unit included."""
+        return fitness_label(self.fitness_unit)
+
+    def signals(self) -> tuple[tuple[Signal, ...], tuple[Signal, ...]]:
+        """(inputs, outputs): the task's own descriptions, or index-only ones."""
+        from wnchl.tasks.signals import generic
+
+        obs = self.observations or generic(self.n_in, "input")
+        act = self.actions or generic(self.n_out, "output")
+        if len(obs) != self.n_in or len(act) != self.n_out:
+            raise WnchlError(
+                f"task {self.name}: describes {len(obs)} inputs / {len(act)} outputs, "
+                f"its net has {self.n_in} / {self.n_out}"
+            )
+        return obs, act
 
     def make_env(self, seed: int | None = None) -> Env:
         """Build one environment. Reuse it across episodes: ``env.reset(seed=...)``."""
@@ -110,6 +141,18 @@ class Task:
     @property
     def n_out(self) -> int:
         return self.sizes[-1]
+
+
+FITNESS_LABELS = {
+    "m": "distance walked (m)",
+    "progress": "progress (Ant reward, Σ Δ distance / 0.0165 s)",
+    "return": "return (sum of rewards)",
+}
+
+
+def fitness_label(unit: str) -> str:
+    """Axis label of a fitness unit (:attr:`Task.fitness_unit`)."""
+    return FITNESS_LABELS.get(unit, f"fitness ({unit})")
 
 
 _EXACT: dict[str, Callable[..., Task]] = {}
