@@ -23,7 +23,9 @@ import numpy as np
 from wnchl.errors import WnchlError
 
 
-def export_and_verify(policy_path: Path, task_name: str, out_dir: Path) -> bool:
+def export_and_verify(
+    policy_path: Path, task_name: str, out_dir: Path, *, paper_table: bool = True
+) -> bool:
     """The demo's last stage: export → compile → verify, with the memory report beside
     the paper's Ant-high figures. Returns True when verification passed."""
     import wnchl
@@ -41,6 +43,8 @@ def export_and_verify(policy_path: Path, task_name: str, out_dir: Path) -> bool:
     rep32 = verify(policy, task_name, episodes=1, dtype="float32", max_steps=steps)
     print("\n".join(rep32.to_text().splitlines()[:3]))
     print("PASS" if rep32.passed else "FAIL: " + "; ".join(rep32.failures))
+    if not paper_table:
+        return rep.passed and rep32.passed
     # The paper's headline: Ant high (28-256-128-8), NcHL ≈ 170 kB vs WNcHL M_w = 2 ≈ 11 kB.
     sizes = (28, 256, 128, 8)
     rules = np.random.default_rng(0).uniform(-1, 1, (sum(sizes), 5))  # η evolved, as on the Ant
@@ -144,7 +148,41 @@ def main(argv: list[str] | None = None) -> int:
     if not export_and_verify(policy_path, args.task, out):
         print("demo: verification FAILED (see above)", file=sys.stderr)
         return 1
+    if not zoo_stage(args.task, out, workers=args.workers, seed=args.seed):
+        print("demo: verification of the zoo policy FAILED (see above)", file=sys.stderr)
+        return 1
     return 0
+
+
+# The zoo policy the demo shows after its own short run, by task: a controller that
+# was trained with a study budget (`wnchl zoo` lists them), also turned into C.
+ZOO_FOR_TASK = {"ant-medium": ("ant-medium-wnchl2", "ant-medium-nchl")}
+
+
+def zoo_stage(task_name: str, out: Path, *, workers: int, seed: int) -> bool:
+    """Score a shipped, really trained policy of the same task, then export and verify
+    it like the demo's own one. Returns True when it passed (or there is none)."""
+    import wnchl
+    from wnchl import zoo
+    from wnchl.evaluate import eval_seeds, evaluate_policy
+
+    have = set(zoo.names())
+    name = next((n for n in ZOO_FOR_TASK.get(task_name, ()) if n in have), None)
+    if name is None:
+        print(f"\n(no zoo policy for {task_name}: `wnchl zoo` lists the shipped ones)")
+        return True
+    e = zoo.entry(name)
+    mw = f" M_w = {e['mw']}" if e["mw"] else ""
+    print(
+        f"\nA policy from the zoo, zoo:{name}: {e['model']}{mw}, found by {e['strategy']} "
+        f"in {e['evaluations']} evaluations; held-out test {e['test_mean']:.0f} "
+        f"± {e['test_std']:.0f} over {e.get('test_episodes', '?')} episodes of 1000 steps"
+    )
+    policy = wnchl.load_policy(zoo.path_of(name))
+    seeds = eval_seeds(seed + 2, 4)
+    scores = evaluate_policy(policy, wnchl.make_task(task_name), seeds, workers=workers)
+    print(f"  on {len(seeds)} fresh 1000-step episodes here: {np.mean(scores):.0f}")
+    return export_and_verify(zoo.path_of(name), task_name, out / "zoo", paper_table=False)
 
 
 if __name__ == "__main__":
