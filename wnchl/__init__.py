@@ -15,6 +15,13 @@ handler ("interrupted", exit 130) instead of interrupting numpy's import.
 from __future__ import annotations
 
 import importlib
+import typing as _typing
+
+if _typing.TYPE_CHECKING:
+    from collections.abc import Sequence
+    from importlib.abc import Loader
+    from importlib.machinery import ModuleSpec
+    from types import ModuleType
 
 from wnchl.errors import ArgumentError, ConfigError, PolicyFileError, WnchlError
 
@@ -67,7 +74,9 @@ class _RegisterEnvs:
     whichever of the two a user imports first. A ``sys.meta_path`` finder that wraps
     gymnasium's own loader, used once and then removed."""
 
-    def find_spec(self, name: str, path: object = None, target: object = None) -> object:
+    def find_spec(
+        self, name: str, path: Sequence[str] | None = None, target: ModuleType | None = None
+    ) -> ModuleSpec | None:
         if name != "gymnasium":
             return None
         import importlib.util
@@ -77,7 +86,7 @@ class _RegisterEnvs:
             sys.meta_path.remove(self)
         spec = importlib.util.find_spec(name)
         if spec is not None and spec.loader is not None:
-            spec.loader = _LoadThenRegister(spec.loader)
+            spec.loader = _typing.cast("Loader", _LoadThenRegister(spec.loader))
         return spec
 
 

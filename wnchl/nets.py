@@ -34,7 +34,7 @@ def check_sizes(sizes: object) -> tuple[int, ...]:
     # A string is iterable ("463" -> 4, 6, 3) and floats / bools convert: refuse them all.
     if isinstance(sizes, str | bytes) or not hasattr(sizes, "__iter__"):
         raise WnchlError(f"layer sizes must be a sequence of integers, got {sizes!r}")
-    items = list(sizes)  # type: ignore[call-overload]
+    items = list(sizes)
     if not all(isinstance(s, numbers.Integral) and not isinstance(s, bool) for s in items):
         raise WnchlError(f"layer sizes must be integers, got {sizes!r}")
     out = tuple(int(s) for s in items)

@@ -129,7 +129,7 @@ class RayBackend:
             def run(self, genomes: np.ndarray, seeds: list[list[int]]) -> list[EvalResult]:
                 return [self.ev.evaluate(g, s) for g, s in zip(genomes, seeds, strict=True)]
 
-        self._actors = [_Actor.remote(spec) for _ in range(self.workers)]
+        self._actors = [_Actor.remote(spec) for _ in range(self.workers)]  # type: ignore[attr-defined]
 
     def evaluate(self, genomes: np.ndarray, seeds: list[list[int]]) -> list[EvalResult]:
         from ray.util import ActorPool

@@ -280,9 +280,10 @@ def ensure_run(values: dict[str, Any], out: Path, ex: Execution) -> Path:
                 f"{run_dir} holds a run with other settings; choose another --out or delete it"
             )
         done = len(read_log(run_dir))
-        ex.tracker.update(min(done, cfg.gens))
-        if done >= cfg.gens:
-            return run_dir
+        if cfg.gens is not None:  # (a budget in evaluations: train knows when it is spent)
+            ex.tracker.update(min(done, cfg.gens))
+            if done >= cfg.gens:
+                return run_dir
         ex.say(f"  resuming {run_key(values)} at generation {done}")
         overrides = {k: v for k, v in exec_vals.items() if k != "out"}
         resume(run_dir, overrides=overrides, progress=ex.run_progress(), callback=tick)

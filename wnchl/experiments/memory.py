@@ -50,7 +50,8 @@ def available_targets(names: tuple[str, ...]) -> tuple[list[Any], str]:
     """Targets whose toolchain is installed, and a note on the others."""
     from wnchl import targets as tg
 
-    ready, missing = [], []
+    ready: list[Any] = []
+    missing: list[Any] = []
     for n in names:
         t = tg.get_target(n)
         (missing if t.missing() else ready).append(t)

@@ -7,7 +7,7 @@ JSON) and a path, and writes one PNG.
 from __future__ import annotations
 
 import re
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -111,8 +111,8 @@ P_NOTES = {
 
 
 def boxes(
-    groups: dict[str, dict[str, Sequence[float]]],
-    pvalues: dict[str, float | None],
+    groups: Mapping[str, Mapping[str, Sequence[float] | np.ndarray]],
+    pvalues: Mapping[str, float | None],
     path: Path,
     *,
     ylabel: str,
@@ -249,7 +249,7 @@ def pca_trajectories(
     path: Path,
     title: str = "",
     *,
-    explained: dict[str, Sequence[float]] | None = None,
+    explained: Mapping[str, Sequence[float]] | None = None,
 ) -> Path:
     """RQ3: for each layer (column) the mean 2-D PCA trajectory of each model against step.
 

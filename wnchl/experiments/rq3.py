@@ -74,7 +74,10 @@ def record(
                     p, task, seed=base_seed + k, record=True, env=env, max_steps=max_steps
                 )
                 tr = res.trajectory
-                out.append([tr.observations, tr.preactivations[-1], tr.activations[-1]])
+                assert tr is not None  # record=True
+                pre = tr.preactivations[-1]
+                assert pre is not None  # only layer 0 has none
+                out.append([tr.observations, pre, tr.activations[-1]])
     finally:
         env.close()
     return out

@@ -196,7 +196,7 @@ class AntEnv(gymnasium.Env):
             self._np_random, self._np_random_seed = seeding.np_random(seed)
         self._cid = -1
         self._build()
-        self._initial_z = 0.0
+        self._initial_z: float | None = 0.0  # None until the first state after reset
         self._potential = 0.0
         self._steps = 0
         self._feet_contact = [0.0] * 4
@@ -334,7 +334,9 @@ class AntEnv(gymnasium.Env):
 
         obs, dist, xy = self._calc_state()
         # The original adds the float32-rounded height back to the float64 initial z.
-        alive = float(1 if float(obs[0]) + self._initial_z > 0.26 else -1)
+        z0 = self._initial_z
+        assert z0 is not None  # set by _calc_state
+        alive = float(1 if float(obs[0]) + z0 > 0.26 else -1)
         terminated = alive < 0
         if self._nan_seen:  # the original's "not np.isfinite(state).all()" (inf is clipped)
             terminated = True
@@ -369,7 +371,7 @@ class AntEnv(gymnasium.Env):
         }
         return obs, reward, bool(terminated), bool(truncated), info
 
-    def render(self) -> np.ndarray | None:  # type: ignore[override]
+    def render(self) -> np.ndarray | None:
         """``rgb_array``: the current frame, (height, width, 3) uint8; None otherwise."""
         if self.render_mode != "rgb_array":
             return None
@@ -636,6 +638,9 @@ def render_policy(
         )
     every = 2
     env = task.make_env(seed)
+    if not isinstance(env, AntEnv):
+        env.close()
+        raise WnchlError(f"render: task {task.name} is not an Ant task")
     try:
         frames = render_frames(
             ctrl,

@@ -9,7 +9,7 @@ lockstep with one population-batched controller.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any, Literal, Protocol, overload
 
 import numpy as np
 
@@ -81,7 +81,7 @@ class _Recorder:
         if self.pre:
             for l in range(len(self.pre[0])):
                 preactivations.append(
-                    None if self.pre[0][l] is None else np.stack([s[l] for s in self.pre])
+                    None if self.pre[0][l] is None else np.stack([s[l] for s in self.pre])  # type: ignore[misc]
                 )
         return Trajectory(
             observations=np.stack(self.obs) if self.obs else np.zeros((0, 0)),
@@ -192,6 +192,28 @@ def run_population(
     ]
 
 
+@overload
+def rollout(
+    policy_or_controller: Any,
+    task: Task | str,
+    *,
+    seed: int | None = ...,
+    record: Literal[False] = ...,
+    env: Env | None = ...,
+    options: dict | None = ...,
+    max_steps: int | None = ...,
+) -> float: ...
+@overload
+def rollout(
+    policy_or_controller: Any,
+    task: Task | str,
+    *,
+    seed: int | None = ...,
+    record: Literal[True],
+    env: Env | None = ...,
+    options: dict | None = ...,
+    max_steps: int | None = ...,
+) -> tuple[float, EpisodeResult]: ...
 def rollout(
     policy_or_controller: Any,
     task: Task | str,
