@@ -133,3 +133,18 @@ def test_a_killed_stage_resumes_exactly(tmp_path: Path) -> None:
             b = killed / f"runs/ant-medium/nchl/{arm}/seed{seed}"
             assert _log(a) == _log(b)
             assert _strip(read_scores(a).values()) == _strip(read_scores(b).values())
+
+
+def test_report_only_tabulates_a_stage_under_way_and_trains_nothing(tmp_path: Path) -> None:
+    out = tmp_path / "study"
+    # One arm run to its budget, the other not started: a study interrupted between runs.
+    assert main([*ARGS, "--stage", "screen", "--arms", "es1", "--out", str(out)]) == 0
+    logs = {p: p.read_text() for p in out.glob("runs/**/log.jsonl")}
+    args = [*ARGS, "--stage", "screen", "--arms", "es1,pgpe", "--out", str(out)]
+    assert main([*args, "--report-only"]) == 0
+    assert {p: p.read_text() for p in out.glob("runs/**/log.jsonl")} == logs  # nothing trained
+    assert not (out / "runs/ant-medium/nchl/pgpe").exists()
+    md = (out / "screen.md").read_text()
+    assert "Runs at their budget: 2 of 4" in md and "--report-only" in md
+    assert "| ant-medium | nchl | `es1` | elite | 2 |" in md
+    assert "| ant-medium | nchl | `pgpe` | - | 0 |" in md  # listed, not started

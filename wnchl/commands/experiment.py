@@ -57,6 +57,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--arms", metavar="A,B", help="learning: the arms (default: the stage's own choice)"
     )
+    p.add_argument(
+        "--report-only",
+        action="store_true",
+        help="learning: write the stage's report from the runs on disk now, train nothing "
+        "(a study still under way: each run's marks so far)",
+    )
     p.add_argument("--out", required=True, metavar="DIR", help="experiment directory")
     p.add_argument(
         "--backend",
@@ -85,7 +91,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def _run_learning(args: argparse.Namespace) -> int:
     from wnchl.experiments import learning
 
-    for flag in ("tasks", "no_direct"):
+    for flag in ("tasks", "no_direct"):  # (report_only is learning's own)
         if getattr(args, flag):
             raise WnchlError(f"--{flag.replace('_', '-')} does not apply to learning")
     if args.stage is None:
@@ -109,7 +115,10 @@ def _run_learning(args: argparse.Namespace) -> int:
         if args.runs < 1:
             raise WnchlError(f"--runs must be >= 1, got {args.runs}")
         budget = learning.with_seeds(budget, args.stage, args.runs)
-    report = learning.run(args.stage, budget, out, ex, arms)
+    if args.report_only:
+        report = learning.report(args.stage, budget, out, arms)
+    else:
+        report = learning.run(args.stage, budget, out, ex, arms)
     print(f"report: {report}")
     return 0
 

@@ -346,7 +346,7 @@ def summarise(groups: dict[str, dict[str, Any]], marks: Sequence[int]) -> list[d
     rows = []
     for g in groups.values():
         row: dict[str, Any] = dict(task=g["task"], model=g["model"], arm=g["arm"])
-        row["seeds"] = len(g["seeds"])
+        row["seeds"] = sum(1 for recs in g["seeds"].values() if recs)  # with a test record
         for m in marks:
             vals = [r["mean"] for recs in g["seeds"].values() if (r := _at(recs, m))]
             row[f"test@{m}"] = (
@@ -367,8 +367,29 @@ def _cell(v: tuple[float, float, int] | None) -> str:
     return f"{mean:.0f} ± {std:.0f}" + ("" if n > 1 else " (1 run)")
 
 
+def _progress_line(specs: Sequence[RunSpec], out: Path, elapsed: float | None) -> str:
+    done = 0
+    spent = 0
+    for s in specs:
+        recs = read_scores(s.run_dir(out))
+        done += int(s.max_evals in recs)
+        spent += max((r["evaluations"] for r in recs.values()), default=0)
+    total = sum(s.max_evals for s in specs)
+    line = (
+        f"Runs at their budget: {done} of {len(specs)}; evaluations spent (at the last "
+        f"test mark of each run): {spent} of {total}."
+    )
+    if elapsed is None:
+        return line + " Written with `--report-only` while the stage is under way."
+    return line + f" Stage wall time (this invocation): {elapsed:.0f} s."
+
+
 def write_report(
-    stage: str, specs: Sequence[RunSpec], out: Path, budget: StudyBudget, elapsed: float
+    stage: str,
+    specs: Sequence[RunSpec],
+    out: Path,
+    budget: StudyBudget,
+    elapsed: float | None,
 ) -> Path:
     groups = collect(specs, out)
     marks = budget.report_marks
@@ -399,7 +420,7 @@ def write_report(
         "",
         f"![test score vs evaluations]({stage}.png)",
         "",
-        f"Stage wall time (this invocation): {elapsed:.0f} s.",
+        _progress_line(specs, out, elapsed),
         "",
     ]
     path = Path(out) / f"{stage}.md"
@@ -414,6 +435,12 @@ def write_report(
     except WnchlError as exc:  # no matplotlib: the tables are still written
         print(f"no figure: {exc}")
     return path
+
+
+def report(stage: str, budget: StudyBudget, out: Path, arms: Sequence[Arm] | None = None) -> Path:
+    """Write the stage's report from what its runs hold now (a study under way)."""
+    specs = stage_specs(stage, budget, out, arms)
+    return write_report(stage, specs, out, budget, None)
 
 
 def run(
