@@ -148,3 +148,15 @@ def test_report_only_tabulates_a_stage_under_way_and_trains_nothing(tmp_path: Pa
     assert "Runs at their budget: 2 of 4" in md and "--report-only" in md
     assert "| ant-medium | nchl | `es1` | elite | 2 |" in md
     assert "| ant-medium | nchl | `pgpe` | - | 0 |" in md  # listed, not started
+
+
+def test_transfer_tasks_keeps_only_those_targets(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "study"
+    args = [*ARGS, "--stage", "transfer", "--arms", "es1", "--runs", "1", "--out", str(out)]
+    assert main([*args, "--tasks", "ant-medium"]) == 0
+    runs = sorted(str(p.relative_to(out)) for p in out.glob("runs/*/*/*/seed*"))
+    assert runs == ["runs/ant-medium/wnchl2/es1/seed0"]  # ant-medium's target is its WNcHL
+    assert main([*args, "--tasks", "ant-low"]) == 2
+    assert "transfer has no task ant-low" in capsys.readouterr().err
+    screen = [*ARGS, "--stage", "screen", "--tasks", "ant-medium", "--out", str(out)]
+    assert main(screen) == 2

@@ -77,7 +77,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "--tasks",
         default=None,
         metavar="T1,T2",
-        help="only these tasks (comma-separated presets of the experiment)",
+        help="only these tasks (comma-separated presets of the experiment; learning: "
+        "the transfer targets on them)",
     )
     p.add_argument(
         "--no-direct",
@@ -91,9 +92,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def _run_learning(args: argparse.Namespace) -> int:
     from wnchl.experiments import learning
 
-    for flag in ("tasks", "no_direct"):  # (report_only is learning's own)
-        if getattr(args, flag):
-            raise WnchlError(f"--{flag.replace('_', '-')} does not apply to learning")
+    if args.no_direct:
+        raise WnchlError("--no-direct does not apply to learning")
+    tasks = [t.strip() for t in args.tasks.split(",") if t.strip()] if args.tasks else None
+    if tasks and args.stage != "transfer":
+        raise WnchlError("learning: --tasks chooses transfer targets (--stage transfer)")
     if args.stage is None:
         raise WnchlError(f"learning needs --stage ({', '.join(learning.STAGES)})")
     name = args.budget or "study"
@@ -116,9 +119,9 @@ def _run_learning(args: argparse.Namespace) -> int:
             raise WnchlError(f"--runs must be >= 1, got {args.runs}")
         budget = learning.with_seeds(budget, args.stage, args.runs)
     if args.report_only:
-        report = learning.report(args.stage, budget, out, arms)
+        report = learning.report(args.stage, budget, out, arms, tasks)
     else:
-        report = learning.run(args.stage, budget, out, ex, arms)
+        report = learning.run(args.stage, budget, out, ex, arms, tasks)
     print(f"report: {report}")
     return 0
 

@@ -295,10 +295,15 @@ def _stage_arms(out: Path, stage: str, default: Sequence[str]) -> list[Arm]:
 
 
 def stage_specs(
-    stage: str, budget: StudyBudget, out: Path, arms: Sequence[Arm] | None
+    stage: str,
+    budget: StudyBudget,
+    out: Path,
+    arms: Sequence[Arm] | None,
+    tasks: Sequence[str] | None = None,
 ) -> list[RunSpec]:
     """The runs of ``stage``; without ``arms``, confirm takes the two best arms of the
-    screen (by the mean test score at the screen budget) and transfer the best of confirm."""
+    screen (by the mean test score at the screen budget) and transfer the best of confirm.
+    ``tasks`` keeps only the transfer targets on those tasks (``ant-medium``: its WNcHL)."""
     if stage not in STAGES:
         raise WnchlError(f"unknown stage {stage!r} (known: {', '.join(STAGES)})")
     if stage == "screen":
@@ -314,8 +319,15 @@ def stage_specs(
             arms = [_ranking(confirm, out, budget.confirm_evals)[0][1]]
     if stage == "confirm":
         return _specs(arms, [STUDY_TASK], budget.confirm_seeds, budget.confirm_evals)
+    targets = TRANSFER
+    if tasks:
+        unknown = sorted(set(tasks) - {t[0] for t in TRANSFER})
+        if unknown:
+            known = ", ".join(dict.fromkeys(t[0] for t in TRANSFER))
+            raise WnchlError(f"transfer has no task {', '.join(unknown)} (its tasks: {known})")
+        targets = tuple(t for t in TRANSFER if t[0] in tasks)
     specs = []
-    for target in TRANSFER:
+    for target in targets:
         vsr = target[0].startswith("vsr")
         evals = budget.vsr_transfer_evals if vsr else budget.transfer_evals
         specs += _specs(arms, [target], budget.transfer_seeds, evals)
@@ -437,9 +449,15 @@ def write_report(
     return path
 
 
-def report(stage: str, budget: StudyBudget, out: Path, arms: Sequence[Arm] | None = None) -> Path:
+def report(
+    stage: str,
+    budget: StudyBudget,
+    out: Path,
+    arms: Sequence[Arm] | None = None,
+    tasks: Sequence[str] | None = None,
+) -> Path:
     """Write the stage's report from what its runs hold now (a study under way)."""
-    specs = stage_specs(stage, budget, out, arms)
+    specs = stage_specs(stage, budget, out, arms, tasks)
     return write_report(stage, specs, out, budget, None)
 
 
@@ -449,10 +467,11 @@ def run(
     out: Path,
     ex: Execution,
     arms: Sequence[Arm] | None = None,
+    tasks: Sequence[str] | None = None,
 ) -> Path:
     """Run (or continue) one stage and write its report; returns the report's path."""
     t0 = time.perf_counter()
-    specs = stage_specs(stage, budget, out, arms)
+    specs = stage_specs(stage, budget, out, arms, tasks)
     names = sorted({s.arm.name for s in specs})
     total = sum(s.max_evals for s in specs)
     ex.say(f"{stage}: {len(specs)} runs ({', '.join(names)}), {total} evaluations in all")
