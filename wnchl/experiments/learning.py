@@ -319,7 +319,7 @@ def stage_specs(
             arms = [_ranking(confirm, out, budget.confirm_evals)[0][1]]
     if stage == "confirm":
         return _specs(arms, [STUDY_TASK], budget.confirm_seeds, budget.confirm_evals)
-    targets = TRANSFER
+    targets: tuple[Target, ...] = TRANSFER
     if tasks:
         unknown = sorted(set(tasks) - {t[0] for t in TRANSFER})
         if unknown:
