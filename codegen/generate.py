@@ -33,10 +33,10 @@ from importlib import resources
 
 import jinja2
 import numpy as np
-from wnchl.c_runtime import RUNTIME_HEADERS
 from wnchl.c_runtime import read as read_runtime
+from wnchl.c_runtime import runtime_headers
 
-from wnchl.vocab import ACTIVATION_DTYPES, DTYPES, MODELS
+from wnchl.vocab import ACTIVATION_DTYPES, ARITHMETICS, DTYPES, MODELS
 
 VARIANTS = ("lowrank", "naive")
 _QBITS = {"int16": 15, "int8": 7}
@@ -61,6 +61,9 @@ class CModel:
         source: one line saying where the model came from (goes in the banner).
         activation_dtype: stored activations as ``"float"`` (``real_t``), ``"int16"``
             (Q15) or ``"int8"`` (Q7), rounded as ``wnchl.models.base.quantize`` does.
+        arithmetic: ``"float"`` (``wnchl_kernel_float.h``) or ``"fixed"`` (integer
+            arithmetic, ``wnchl_kernel_fixed.h``; ``dtype`` is then the float32 interface).
+        fixed: for fixed arithmetic, the data of :func:`wnchl.fixedpoint.cdata.cdata`.
     """
 
     name: str
@@ -75,6 +78,8 @@ class CModel:
     source: str = ""
     version: str = field(default="")
     activation_dtype: str = "float"
+    arithmetic: str = "float"
+    fixed: dict | None = None  # fixed point: integer tables, exponents, widths (cdata)
 
 
 @dataclass(frozen=True)
@@ -162,6 +167,12 @@ def _fmt(x: float, dtype: str) -> str:
     if dtype == "float32":
         return f"{np.float32(x)!s}f"
     return repr(float(x))
+
+
+def _iarray(values: np.ndarray, per_line: int = 12) -> str:
+    vals = [str(int(v)) + ("L" if abs(int(v)) > 32767 else "") for v in np.ravel(values)]
+    lines = [", ".join(vals[i : i + per_line]) for i in range(0, len(vals), per_line)]
+    return ",\n    ".join(lines)
 
 
 def _carray(values: np.ndarray, dtype: str, per_line: int = 6) -> str:
@@ -260,7 +271,17 @@ def _context(m: CModel) -> dict:
         )
     is32 = m.dtype == "float32"
     qbits = _QBITS.get(m.activation_dtype, 0)
+    fxd = None
+    if m.arithmetic == "fixed" and m.fixed is not None:
+        fxd = dict(m.fixed)
+        fxd["tables"] = [
+            dict(t, length=len(t["values"]), body=_iarray(t["values"])) for t in m.fixed["tables"]
+        ]
+        fxd["tanh_len"] = len(m.fixed["tanh"])
+        fxd["tanh_body"] = _iarray(m.fixed["tanh"])
     return dict(
+        arithmetic=m.arithmetic,
+        fxd=fxd,
         quant=bool(qbits),
         qbits=qbits,
         act_dtype=m.activation_dtype,
@@ -314,17 +335,27 @@ def check(m: CModel) -> None:
         raise ValueError("the naive variant keeps float activations only")
     if m.input_activation not in ("tanh", "identity"):
         raise ValueError(f"unknown input activation {m.input_activation!r}")
+    if m.arithmetic not in ARITHMETICS:
+        raise ValueError(f"unknown arithmetic {m.arithmetic!r}")
+    if m.arithmetic == "fixed" and (
+        m.fixed is None
+        or m.variant != "lowrank"
+        or m.dtype != "float32"
+        or m.activation_dtype not in ("int8", "int16")
+    ):
+        raise ValueError("fixed arithmetic: float32 interface, int8 / int16 activations, data")
 
 
 def generate(m: CModel) -> CSources:
     """Render ``NAME.h``, ``NAME.c`` and the runtime headers they include."""
     check(m)
     ctx = _context(m)
+    body = "controller_fixed.c.j2" if m.arithmetic == "fixed" else "controller.c.j2"
     files = {
         f"{m.name}.h": _ENV.get_template("controller.h.j2").render(ctx),
-        f"{m.name}.c": _ENV.get_template("controller.c.j2").render(ctx),
+        f"{m.name}.c": _ENV.get_template(body).render(ctx),
     }
-    files.update({h: read_runtime(h) for h in RUNTIME_HEADERS})
+    files.update({h: read_runtime(h) for h in runtime_headers(m.arithmetic)})
     return CSources(name=m.name, files=files, layout=ctx["layout"])
 
 

@@ -22,10 +22,11 @@ import wnchl
 from wnchl.cbridge import OPT, STRICT, BuildError, CController, build, load_library, object_sizes
 from wnchl.codegen.generate import CModel, CSources, generate, layout, render_arduino
 from wnchl.errors import WnchlError
+from wnchl.fixedpoint.cdata import cdata
 from wnchl.models.nchl import initial_weights
 from wnchl.nets import COLUMNS
 from wnchl.policyfile import as_path
-from wnchl.vocab import ACTIVATION_DTYPES, DTYPES, MODELS
+from wnchl.vocab import ACTIVATION_DTYPES, ARITHMETICS, DTYPES, FIXED_ACTIVATION_DTYPES, MODELS
 
 if TYPE_CHECKING:
     from wnchl.policy import Policy
@@ -76,7 +77,8 @@ def to_cmodel(
     model: str | None = None,
     mw: int | None = None,
     variant: str = "lowrank",
-    activation_dtype: str = "float",
+    activation_dtype: str | None = None,
+    arithmetic: str = "float",
 ) -> CModel:
     """Validate ``policy`` (optionally converted to ``model`` / ``mw``) for export.
 
@@ -88,9 +90,29 @@ def to_cmodel(
         mw: window length for a WNcHL export (overrides the policy's).
         variant: ``"lowrank"`` (the export) or ``"naive"`` (WNcHL benchmark baseline).
         activation_dtype: stored activations ``"float"``, ``"int16"`` (Q15) or ``"int8"``
-            (Q7); the Python twin is ``policy.controller(activation_dtype=...)``.
+            (Q7); the Python twin is ``policy.controller(activation_dtype=...)``. Default
+            "float", or "int8" with fixed arithmetic.
+        arithmetic: ``"float"`` or ``"fixed"`` (integer arithmetic; float32 interface;
+            the Python twin is ``policy.controller(arithmetic="fixed", ...)``).
     """
     check_name(name)
+    if arithmetic not in ARITHMETICS:
+        raise ExportError(f"arithmetic must be one of {', '.join(ARITHMETICS)}, got {arithmetic!r}")
+    if activation_dtype is None:
+        activation_dtype = FIXED_ACTIVATION_DTYPES[0] if arithmetic == "fixed" else "float"
+    if arithmetic == "fixed":
+        if activation_dtype not in FIXED_ACTIVATION_DTYPES:
+            raise ExportError(
+                "fixed arithmetic stores activations as int8 or int16 (Q7 / Q15), "
+                f"not {activation_dtype!r}"
+            )
+        if dtype != "float32":
+            raise ExportError(
+                "a fixed-point export takes float32 observations and returns float32 actions "
+                f"(--dtype float32), not {dtype}"
+            )
+        if variant != "lowrank":
+            raise ExportError("the naive variant is a float benchmark baseline only")
     if activation_dtype not in ACTIVATION_DTYPES:
         raise ExportError(
             f"activation dtype must be one of {', '.join(ACTIVATION_DTYPES)}, "
@@ -132,6 +154,16 @@ def to_cmodel(
     w0 = None
     if policy.model != "wnchl" and policy.w0 != "zeros":
         w0 = initial_weights(tuple(policy.sizes), policy.w0, policy.seed)
+    fixed = None
+    if arithmetic == "fixed":
+        fixed = cdata(
+            policy.model,
+            tuple(int(s) for s in policy.sizes),
+            rules,
+            activation_dtype=activation_dtype,
+            mw=policy.mw,
+            w0=w0,
+        )
     source = f"{policy.model} policy, sizes {'-'.join(map(str, policy.sizes))}"
     if getattr(policy, "task", None):
         source += f", task {policy.task}"
@@ -152,6 +184,8 @@ def to_cmodel(
         source=source,
         version=wnchl.__version__,
         activation_dtype=activation_dtype,
+        arithmetic=arithmetic,
+        fixed=fixed,
     )
 
 
@@ -305,11 +339,18 @@ def export_policy(
     model: str | None = None,
     mw: int | None = None,
     measure: bool = True,
-    activation_dtype: str = "float",
+    activation_dtype: str | None = None,
+    arithmetic: str = "float",
 ) -> ExportResult:
     """Write the C export of ``policy`` into ``out_dir`` and return files + memory report."""
     cm = to_cmodel(
-        policy, name=name, dtype=dtype, model=model, mw=mw, activation_dtype=activation_dtype
+        policy,
+        name=name,
+        dtype=dtype,
+        model=model,
+        mw=mw,
+        activation_dtype=activation_dtype,
+        arithmetic=arithmetic,
     )
     src = generate(cm)
     out = as_path(out_dir, "out_dir")
@@ -354,16 +395,21 @@ def c_controller(
     model: str | None = None,
     mw: int | None = None,
     variant: str = "lowrank",
-    activation_dtype: str = "float",
+    activation_dtype: str | None = None,
+    arithmetic: str = "float",
 ) -> CController:
-    """Export ``policy``, compile it on the host and return a fresh C controller."""
+    """Export ``policy``, compile it on the host and return a fresh C controller.
+
+    Fixed arithmetic always has a float32 interface (``dtype`` is then ignored).
+    """
     cm = to_cmodel(
         policy,
         name=name,
-        dtype=dtype,
+        dtype="float32" if arithmetic == "fixed" else dtype,
         model=model,
         mw=mw,
         variant=variant,
         activation_dtype=activation_dtype,
+        arithmetic=arithmetic,
     )
     return load_library(cm).controller()

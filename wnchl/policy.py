@@ -18,13 +18,17 @@ import numpy as np
 
 from wnchl.errors import ArgumentError, PolicyFileError, WnchlError
 from wnchl.fileio import atomic_write
+from wnchl.fixedpoint.models import FixedHL, FixedNcHL, FixedWNcHL
 from wnchl.limits import check_mw, check_net_size, check_seed, real
 from wnchl.models import HL, ControllerOptions, NcHL, WNcHL
 from wnchl.models.bounds import check_rules
 from wnchl.models.options import check_input_activation
 from wnchl.nets import Net, check_model, check_sizes, genome_to_table, table_to_genome
 from wnchl.policyfile import FORMAT, VERSION, as_path, policy_kwargs, read_policy_file
-from wnchl.vocab import W0_INITS
+from wnchl.vocab import FIXED_ACTIVATION_DTYPES, W0_INITS
+
+# Every controller a policy builds: float (wnchl.models) or fixed point (wnchl.fixedpoint).
+AnyController = HL | NcHL | WNcHL | FixedHL | FixedNcHL | FixedWNcHL
 
 
 @dataclass(frozen=True, eq=False)
@@ -47,24 +51,34 @@ class Policy:
         return Net(self.sizes)
 
     def controller(
-        self, dtype: object = np.float64, *, activation_dtype: str = "float"
-    ) -> HL | NcHL | WNcHL:
+        self,
+        dtype: object = np.float64,
+        *,
+        activation_dtype: str | None = None,
+        arithmetic: str = "float",
+    ) -> AnyController:
         """A fresh single controller: ``ctrl.reset(); action = ctrl.step(obs)``.
 
         ``activation_dtype`` = "int16" / "int8" rounds every stored activation to
-        Q15 / Q7, as the microcontroller exports with those options do.
+        Q15 / Q7, as the microcontroller exports with those options do (default: "float",
+        or "int8" with fixed arithmetic). ``arithmetic="fixed"``: the integer controller of
+        :mod:`wnchl.fixedpoint` (float32 in and out), bit-identical to a fixed-point export.
         """
-        options = self.controller_options(dtype, activation_dtype)
+        options = self.controller_options(dtype, activation_dtype, arithmetic)
         return _build(self, self.rules, options, batched=False)
 
     def controller_options(
-        self, dtype: object = np.float64, activation_dtype: str = "float"
+        self,
+        dtype: object = np.float64,
+        activation_dtype: str | None = None,
+        arithmetic: str = "float",
     ) -> ControllerOptions:
-        """The controller options of this policy at a given precision and storage."""
+        """The controller options of this policy at a given precision, storage, arithmetic."""
         return ControllerOptions(
             dtype=dtype,
             input_activation=self.input_activation,
-            activation_dtype=activation_dtype,
+            activation_dtype=default_activation_dtype(arithmetic, activation_dtype),
+            arithmetic=arithmetic,
             w0=self.w0,
             seed=self.seed,
         )
@@ -131,9 +145,21 @@ class Policy:
         return atomic_write(path, buf.getvalue())
 
 
+def default_activation_dtype(arithmetic: str, activation_dtype: str | None) -> str:
+    """The stored-activation format when none is named: "float", or "int8" for fixed."""
+    if activation_dtype is not None:
+        return activation_dtype
+    return FIXED_ACTIVATION_DTYPES[0] if arithmetic == "fixed" else "float"
+
+
 def _build(
     p: Policy, rules: np.ndarray, options: ControllerOptions, *, batched: bool
-) -> HL | NcHL | WNcHL:
+) -> AnyController:
+    if options.arithmetic == "fixed":
+        if p.model == "wnchl":
+            return FixedWNcHL(p.sizes, rules, options, mw=int(p.mw or 0), batched=batched)
+        fcls = FixedNcHL if p.model == "nchl" else FixedHL
+        return fcls(p.sizes, rules, options, batched=batched)
     if p.model == "wnchl":
         return WNcHL(p.sizes, rules, options, mw=p.mw, batched=batched)
     cls = NcHL if p.model == "nchl" else HL
@@ -264,8 +290,12 @@ def policy_from_genome(
 
 
 def batch_controller(
-    policies: list[Policy], dtype: object = np.float64, *, activation_dtype: str = "float"
-) -> HL | NcHL | WNcHL:
+    policies: list[Policy],
+    dtype: object = np.float64,
+    *,
+    activation_dtype: str | None = None,
+    arithmetic: str = "float",
+) -> AnyController:
     """One population-batched controller for P policies of the same kind and shape.
 
     ``step`` takes a (P, n_0) batch and returns (P, n_L); row i equals policy i's
@@ -290,7 +320,8 @@ def batch_controller(
         ):
             raise WnchlError("batched policies must share model, sizes, mw, input activation, w0")
     rules = np.stack([p.rules for p in policies])
-    return _build(first, rules, first.controller_options(dtype, activation_dtype), batched=True)
+    options = first.controller_options(dtype, activation_dtype, arithmetic)
+    return _build(first, rules, options, batched=True)
 
 
 def load_policy(path: str | os.PathLike) -> Policy:

@@ -15,9 +15,11 @@ INPUT_ACTIVATIONS = ("tanh", "identity")
 ACTIVATION_DTYPES = ("float", "int16", "int8")
 # Initial weights of HL / NcHL: zeros, or U(-0.1, 0.1) drawn from the policy's seed.
 W0_INITS = ("zeros", "uniform")
-# How a controller's arithmetic is done: IEEE floating point ("fixed", integer fixed
-# point for chips without an FPU, is planned and will be added here).
-ARITHMETICS = ("float",)
+# How a controller's arithmetic is done: IEEE floating point, or integer fixed point
+# (Q7 / Q15 activations, integer rules and sums: docs/export.md, "Fixed-point arithmetic").
+ARITHMETICS = ("float", "fixed")
+# Stored-activation formats that fixed-point arithmetic can use (the first is its default).
+FIXED_ACTIVATION_DTYPES = ("int8", "int16")
 
 
 def choose(what: str, value: object, allowed: tuple[str, ...]) -> str:

@@ -14,7 +14,14 @@ import numpy as np
 
 from wnchl.errors import WnchlError
 from wnchl.limits import check_seed
-from wnchl.vocab import ACTIVATION_DTYPES, ARITHMETICS, INPUT_ACTIVATIONS, W0_INITS, choose
+from wnchl.vocab import (
+    ACTIVATION_DTYPES,
+    ARITHMETICS,
+    FIXED_ACTIVATION_DTYPES,
+    INPUT_ACTIVATIONS,
+    W0_INITS,
+    choose,
+)
 
 
 def check_dtype(dtype: object) -> np.dtype:
@@ -43,7 +50,9 @@ class ControllerOptions:
     input_activation: φ applied to observations, "tanh" or "identity".
     activation_dtype: storage of activations, "float" or Q15 / Q7 fixed point
         ("int16" / "int8"), as the microcontroller exports with those options.
-    arithmetic: "float" (the only one so far; integer fixed point is planned).
+    arithmetic: "float", or "fixed": integer arithmetic throughout (activations Q7 / Q15,
+        so ``activation_dtype`` must then be "int8" or "int16"; ``dtype`` is ignored, the
+        interface is float32 observations and actions; :mod:`wnchl.fixedpoint`).
     w0: initial weights of HL / NcHL, "zeros" or "uniform" (U(-0.1, 0.1) from ``seed``).
     seed: seed of the W⁰ draw.
     """
@@ -60,6 +69,11 @@ class ControllerOptions:
         check_input_activation(self.input_activation)
         check_activation_dtype(self.activation_dtype)
         choose("arithmetic", self.arithmetic, ARITHMETICS)
+        if self.arithmetic == "fixed" and self.activation_dtype not in FIXED_ACTIVATION_DTYPES:
+            raise WnchlError(
+                "fixed arithmetic stores activations as int8 or int16 (Q7 / Q15), "
+                f"not {self.activation_dtype!r}: pass activation_dtype='int8' or 'int16'"
+            )
         choose("w0", self.w0, W0_INITS)
         object.__setattr__(self, "seed", check_seed(self.seed))
 
