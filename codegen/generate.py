@@ -388,6 +388,11 @@ def render_arduino(m: CModel, *, period_ms: int = 16) -> dict[str, str]:
     return out
 
 
+def render_live(m: CModel) -> str:
+    """The live firmware: one control step per message from the simulator loop."""
+    return _ENV.get_template("live.c.j2").render(_context(m))
+
+
 def render_firmware(m: CModel, observations: np.ndarray, rec_source: str = "") -> str:
     """The replay firmware: ``observations`` (T, n_0) as a constant table, one step each."""
     obs = np.asarray(observations, dtype=np.float64)

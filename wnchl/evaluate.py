@@ -32,6 +32,8 @@ class EvalSpec:
         mw: WNcHL window length (None for other models).
         eta: fixed η; None = the task's own setting (``task.fixed_eta``).
         input_activation, w0, policy_seed: passed to ``wnchl.policy_from_genome``.
+        arithmetic, activation_dtype: how the controller computes (``Policy.controller``):
+            "fixed" evolves the integer controller that a fixed-point export runs.
         max_steps: episode limit; None = the task's ``max_steps``.
         env_seed: seed the worker's env is built with (the same in every worker).
         task_kwargs: keyword arguments for ``make_task``.
@@ -46,6 +48,8 @@ class EvalSpec:
     eta: float | None = None
     input_activation: str = "tanh"
     w0: str = "zeros"
+    arithmetic: str = "float"
+    activation_dtype: str | None = None
     policy_seed: int = 0
     max_steps: int | None = None
     env_seed: int = 0
@@ -112,7 +116,9 @@ class Evaluator:
         from wnchl.tasks.runner import run_episode
 
         try:
-            ctrl = self.policy(genome).controller()
+            ctrl = self.policy(genome).controller(
+                arithmetic=self.spec.arithmetic, activation_dtype=self.spec.activation_dtype
+            )
             total, steps = 0.0, 0
             limit = self.spec.max_steps if self.spec.max_steps is not None else self.task.max_steps
             for s in seeds:

@@ -229,6 +229,7 @@ class MemoryReport:
     host_bss: int | None
     note: str = ""
     activation_dtype: str = "float"
+    arithmetic: str = "float"
 
     def as_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -241,7 +242,8 @@ class MemoryReport:
         lines = [
             f"memory report: {self.name} ({self.model}, {'-'.join(map(str, self.sizes))}, "
             f"{self.dtype}{f', M_w = {self.mw}' if self.mw else ''}"
-            f"{f', activations {adt}' if adt != 'float' else ''})",
+            f"{f', activations {adt}' if adt != 'float' else ''}"
+            f"{', integer fixed point' if self.arithmetic == 'fixed' else ''})",
             f"  rules (const, flash) : {self.rule_values:>8} values = {self.rule_bytes:>9} B",
             f"  state (RAM, sizeof)  : {self.state_values:>8} values = "
             f"{self.state_bytes if self.state_bytes is not None else '?':>9} B"
@@ -274,6 +276,15 @@ def memory_report(cm: CModel, src: CSources | None = None, *, measure: bool = Tr
     rule_min = lay.rule_values - (w if cm.w0 is not None else 0)
     mw = int(cm.mw or 0)
     paper = {"hl": w + 5 * w, "nchl": w + 5 * n, "wnchl": 5 * n + mw * n}[cm.model]
+    act_bytes = {"int8": 1, "int16": 2}.get(cm.activation_dtype)
+    rule_bytes = lay.rule_values * bpv
+    min_bytes = (rule_min + plastic) * bpv
+    if cm.arithmetic == "fixed" and cm.fixed is not None:
+        # integer tables: rules of the activation width, W⁰ int32; window in that width too
+        rule_bytes = int(cm.fixed["rule_bytes"])
+        w0_bytes = 4 * w if cm.w0 is not None else 0
+        plastic_bpv = act_bytes if cm.model == "wnchl" else 4
+        min_bytes = rule_bytes - w0_bytes + plastic * int(plastic_bpv or bpv)
     state_bytes = text = data = bss = None
     note = ""
     if measure:
@@ -300,18 +311,16 @@ def memory_report(cm: CModel, src: CSources | None = None, *, measure: bool = Tr
         n_neurons=n,
         n_synapses=w,
         rule_values=lay.rule_values,
-        rule_bytes=lay.rule_values * bpv,
+        rule_bytes=rule_bytes,
         state_values=lay.state_values,
         window_values=lay.window_values,
         scratch_values=lay.scratch_values,
         weight_values=lay.weight_values,
-        state_bytes_expected=lay.state_bytes(
-            bpv, act_bytes={"int8": 1, "int16": 2}.get(cm.activation_dtype)
-        ),
+        state_bytes_expected=lay.state_bytes(bpv, act_bytes=act_bytes),
         state_bytes=state_bytes,
         stack_values=lay.stack_values,
         analytic_min_values=rule_min + plastic,
-        analytic_min_bytes=(rule_min + plastic) * bpv,
+        analytic_min_bytes=min_bytes,
         paper_values=paper,
         paper_bytes=paper * bpv,
         host_text=text,
@@ -319,6 +328,7 @@ def memory_report(cm: CModel, src: CSources | None = None, *, measure: bool = Tr
         host_bss=bss,
         note=note,
         activation_dtype=cm.activation_dtype,
+        arithmetic=cm.arithmetic,
     )
 
 

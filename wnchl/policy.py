@@ -25,7 +25,7 @@ from wnchl.models.bounds import check_rules
 from wnchl.models.options import check_input_activation
 from wnchl.nets import Net, check_model, check_sizes, genome_to_table, table_to_genome
 from wnchl.policyfile import FORMAT, VERSION, as_path, policy_kwargs, read_policy_file
-from wnchl.vocab import FIXED_ACTIVATION_DTYPES, W0_INITS
+from wnchl.vocab import ACTIVATION_DTYPES, ARITHMETICS, FIXED_ACTIVATION_DTYPES, W0_INITS, choose
 
 # Every controller a policy builds: float (wnchl.models) or fixed point (wnchl.fixedpoint).
 AnyController = HL | NcHL | WNcHL | FixedHL | FixedNcHL | FixedWNcHL
@@ -143,6 +143,60 @@ class Policy:
         buf = io.BytesIO()
         np.savez(buf, rules=np.asarray(self.rules, dtype=np.float64), meta=blob)
         return atomic_write(path, buf.getvalue())
+
+
+def arithmetic_of(
+    policy: Policy, arithmetic: str | None = None, activation_dtype: str | None = None
+) -> tuple[str, str]:
+    """(arithmetic, activation dtype) to run ``policy`` in: the ones given, else the ones
+    it was trained with (``meta``, written by ``wnchl train``), else float."""
+    meta = policy.meta if isinstance(policy.meta, dict) else {}
+    if arithmetic is None:
+        arithmetic = meta.get("arithmetic") if meta.get("arithmetic") in ARITHMETICS else "float"
+        if activation_dtype is None and isinstance(meta.get("activation_dtype"), str):
+            activation_dtype = meta["activation_dtype"]
+    choose("arithmetic", arithmetic, ARITHMETICS)
+    adt = default_activation_dtype(arithmetic, activation_dtype)
+    choose("activation dtype", adt, ACTIVATION_DTYPES)
+    return arithmetic, adt
+
+
+@dataclass(frozen=True)
+class Deployment:
+    """A policy with the arithmetic its controller runs in (what ``wnchl eval`` scores).
+
+    Anything that takes a policy for its ``controller()`` takes this too (picklable, so
+    it goes to evaluation workers).
+    """
+
+    policy: Policy
+    arithmetic: str = "float"
+    activation_dtype: str | None = None
+
+    def controller(self) -> AnyController:
+        return self.policy.controller(
+            arithmetic=self.arithmetic, activation_dtype=self.activation_dtype
+        )
+
+    @property
+    def model(self) -> str:
+        return self.policy.model
+
+    @property
+    def sizes(self) -> tuple[int, ...]:
+        return self.policy.sizes
+
+    @property
+    def mw(self) -> int | None:
+        return self.policy.mw
+
+    @property
+    def task(self) -> str | None:
+        return self.policy.task
+
+    @property
+    def meta(self) -> dict[str, Any]:
+        return self.policy.meta
 
 
 def default_activation_dtype(arithmetic: str, activation_dtype: str | None) -> str:
@@ -337,6 +391,7 @@ def load_policy(path: str | os.PathLike) -> Policy:
 
 
 __all__ = [
+    "Deployment",
     "Policy",
     "batch_controller",
     "load_policy",

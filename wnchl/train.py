@@ -41,7 +41,7 @@ from wnchl.rundir import (  # noqa: F401 - the run file names are part of this m
     RunDir,
     read_log,
 )
-from wnchl.vocab import MODELS
+from wnchl.vocab import ACTIVATION_DTYPES, ARITHMETICS, FIXED_ACTIVATION_DTYPES, MODELS
 
 CHECKPOINT_FORMAT = "wnchl-checkpoint"
 CHECKPOINT_VERSION = 1
@@ -78,6 +78,8 @@ class TrainConfig:
     eta: float | None = None  # None = the task's own setting (VSR: fixed 0.1; Ant: evolved)
     input_activation: str = "tanh"
     w0: str = "zeros"
+    arithmetic: str = "float"  # "fixed": evolve the integer controller (wnchl.fixedpoint)
+    activation_dtype: str | None = None  # stored activations; None = float, or int8 if fixed
     workers: int = 1
     backend: str = "process"
     address: str | None = None
@@ -109,6 +111,8 @@ class TrainConfig:
             eta=self.eta,
             input_activation=self.input_activation,
             w0=self.w0,
+            arithmetic=self.arithmetic,
+            activation_dtype=self.activation_dtype,
             policy_seed=self.seed,
             max_steps=self.max_steps,
             env_seed=self.seed,
@@ -246,6 +250,16 @@ def validate(cfg: TrainConfig) -> None:
     need(cfg.checkpoint_every >= 1, f"checkpoint_every must be >= 1, got {cfg.checkpoint_every}")
     need(
         cfg.max_steps is None or cfg.max_steps >= 1, f"max_steps must be >= 1, got {cfg.max_steps}"
+    )
+    need(
+        cfg.arithmetic in ARITHMETICS,
+        f"arithmetic must be one of {', '.join(ARITHMETICS)}, got {cfg.arithmetic!r}",
+    )
+    allowed = FIXED_ACTIVATION_DTYPES if cfg.arithmetic == "fixed" else ACTIVATION_DTYPES
+    need(
+        cfg.activation_dtype is None or cfg.activation_dtype in allowed,
+        f"activation_dtype with {cfg.arithmetic} arithmetic must be one of "
+        f"{', '.join(allowed)}, got {cfg.activation_dtype!r}",
     )
     if cfg.model == "wnchl":
         need(cfg.mw is not None, "model wnchl needs --mw M (window length >= 1)")
@@ -607,6 +621,7 @@ def _loop(
 
 def _best_policy(book: dict[str, Any], setup: _Setup) -> Any:
     import wnchl
+    from wnchl.policy import default_activation_dtype
 
     cfg = setup.cfg
     pol = wnchl.policy_from_genome(book["best_genome"], **setup.pkw)
@@ -617,6 +632,9 @@ def _best_policy(book: dict[str, Any], setup: _Setup) -> Any:
         "episodes": cfg.episodes,
         "train_seed": cfg.seed,
         "task_kwargs": dict(cfg.task_kwargs),
+        # how the evolved controller computed: eval / export / verify default to it
+        "arithmetic": cfg.arithmetic,
+        "activation_dtype": default_activation_dtype(cfg.arithmetic, cfg.activation_dtype),
     }
     return dataclasses.replace(pol, meta=meta)
 

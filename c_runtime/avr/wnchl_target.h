@@ -27,12 +27,24 @@ static inline void wnchl_toc(void) { GPIOR1 = 2u; }
 
 static inline void wnchl_put_ticks(void) {} /* the runner printed both marks */
 
+/* Live runs (simavr_live.c): reading GPIOR0 takes the next byte of the runner's stdin;
+ * GPIOR1 = 3 flushes its stdout; the step's cycle count is written by the runner itself
+ * at the toc mark, so the firmware sends nothing for it. Cycles are exact: one "tick" of
+ * the 200000-instruction calibration loop is one cycle. */
+static inline int wnchl_getc(void) { return (int)GPIOR0; }
+
+static inline void wnchl_flush(void) { GPIOR1 = 3u; }
+
+static inline uint32_t wnchl_live_calibration(void) { return 200000ul; }
+
+static inline void wnchl_live_cost_out(void) {}
+
 /* Stack high-water of the step: before each step the free RAM between .bss and the
  * stack pointer is painted, after it the lowest overwritten byte is found; the figure
  * is counted from RAMEND, so it includes main's frame (the whole stack). */
 static unsigned long wnchl_stack_max;
 
-static void wnchl_stack_paint(void)
+static __attribute__((unused)) void wnchl_stack_paint(void)
 {
     uint8_t *p = &__heap_start;
     uint8_t *const sp = (uint8_t *)SP;
@@ -41,7 +53,7 @@ static void wnchl_stack_paint(void)
     }
 }
 
-static void wnchl_stack_scan(void)
+static __attribute__((unused)) void wnchl_stack_scan(void)
 {
     const uint8_t *p = &__heap_start;
     unsigned long used;

@@ -10,6 +10,7 @@
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
+#include <unistd.h>
 
 #define WNCHL_TARGET_FAMILY "cortex_m"
 #define WNCHL_STACK_PAINT 0xA5A5A5A5u
@@ -34,12 +35,12 @@ static inline void wnchl_tic(void) { wnchl_t0 = WNCHL_SYST_CVR; }
 
 static inline void wnchl_toc(void) { wnchl_t1 = WNCHL_SYST_CVR; }
 
-static void wnchl_put_ticks(void)
+static __attribute__((unused)) void wnchl_put_ticks(void)
 {
     printf("D %lu\n", (unsigned long)((wnchl_t0 - wnchl_t1) & 0x00FFFFFFu));
 }
 
-static uint32_t *wnchl_sp(void)
+static __attribute__((unused)) uint32_t *wnchl_sp(void)
 {
     uint32_t *sp;
     __asm__ volatile("mov %0, sp" : "=r"(sp));
@@ -52,7 +53,7 @@ static uint32_t *wnchl_sp(void)
 static unsigned long wnchl_stack_max;
 static uint32_t *wnchl_stack_top;
 
-static void __attribute__((noinline)) wnchl_stack_paint(void)
+static void __attribute__((noinline, unused)) wnchl_stack_paint(void)
 {
     uint32_t *sp = wnchl_sp();
     unsigned int i;
@@ -62,7 +63,7 @@ static void __attribute__((noinline)) wnchl_stack_paint(void)
     }
 }
 
-static void wnchl_stack_scan(void)
+static __attribute__((unused)) void wnchl_stack_scan(void)
 {
     unsigned int i = WNCHL_STACK_WORDS - 1u;
     while (i > 16u && wnchl_stack_top[-(int)i] == WNCHL_STACK_PAINT) {
@@ -77,7 +78,7 @@ static inline unsigned long wnchl_stack_used(void) { return wnchl_stack_max; }
 
 /* SysTick ticks of a loop of exactly 2 x 100000 instructions: the host converts ticks to
  * instructions with it (qemu's SysTick runs at the board clock, 1 ns = 1 instruction). */
-static void wnchl_calibrate(void)
+static __attribute__((unused)) void wnchl_calibrate(void)
 {
     uint32_t n = 100000u, a, b;
     a = WNCHL_SYST_CVR;
@@ -88,6 +89,37 @@ static void wnchl_calibrate(void)
 #endif
     b = WNCHL_SYST_CVR;
     printf("K %lu 200000\n", (unsigned long)((a - b) & 0x00FFFFFFu));
+}
+
+/* Live runs: bytes in and out over semihosting (read / write on the host's stdin and
+ * stdout through qemu), the step's cost as the SysTick delta (ticks; the calibration
+ * says how many ticks 200000 instructions take). */
+static inline int wnchl_getc(void)
+{
+    unsigned char c;
+    fflush(stdout);
+    return read(0, &c, 1) == 1 ? (int)c : -1;
+}
+
+static inline void wnchl_flush(void) { fflush(stdout); }
+
+static __attribute__((unused)) uint32_t wnchl_live_calibration(void)
+{
+    uint32_t n = 100000u, a, b;
+    a = WNCHL_SYST_CVR;
+#if defined(__ARM_ARCH_ISA_THUMB) && __ARM_ARCH_ISA_THUMB == 1
+    __asm__ volatile("1: sub %0, #1\n bne 1b" : "+l"(n) : : "cc");
+#else
+    __asm__ volatile("1: subs %0, %0, #1\n bne 1b" : "+l"(n) : : "cc");
+#endif
+    b = WNCHL_SYST_CVR;
+    return (a - b) & 0x00FFFFFFu;
+}
+
+static inline void wnchl_live_cost_out(void)
+{
+    const uint32_t d = (wnchl_t0 - wnchl_t1) & 0x00FFFFFFu;
+    fwrite(&d, 4u, 1u, stdout);
 }
 
 static inline void wnchl_halt(int code)

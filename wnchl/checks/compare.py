@@ -20,10 +20,25 @@ Host checks (:mod:`wnchl.checks.verify`) and emulator replays
   can put a value on the other side of a Q7 step). int16 (Q15): a step (3e-5) is within
   float32 rounding noise, so gated like float32 (with ``QUANT_MAX_LSB`` steps of 2^-15
   as the floor).
-- closed-loop fitness: relative difference ``|Δf| / max(1, |f|)`` <= ``FITNESS_REL``
-  (float64 only; float32 fitness is reported, not judged), unless the episode is
-  chaotic (see :mod:`wnchl.checks.verify`). ``OBS_MATCH_ABS``: an observation of the C
-  closed loop "matches" Python's when every value is within it.
+- float64 lockstep on a real policy: summation order alone moves trained policies' actions
+  by far more than 1e-9 (NcHL weights reach 1e3), so the bound is the larger of
+  ``ACTION_ABS["float64"]`` and ``LOCKSTEP_FLOOR_FACTOR`` x the *measured rounding floor*:
+  Python vs the same Python model with its hidden neurons permuted (every hidden sum in
+  another order; :mod:`wnchl.checks.floor`), fed the same observations. A correct export
+  lands within a few floors; one rule off by 1e-6 relative lands orders of magnitude out.
+- fixed point: C and Python compute the same integers, so every action is bit-identical
+  (``FIXED_ACTION_ABS`` = 0) and every closed-loop episode ends with exactly Python's
+  fitness and step count (no chaos excuse).
+- closed-loop fitness (float): relative difference ``|Δf| / max(1, |f|)`` <=
+  ``FITNESS_REL``, unless the episode is *chaotic* (a Python run perturbed at the lockstep
+  deviation diverges too, see :mod:`wnchl.checks.verify`). Chaotic episodes are judged
+  together: C's and Python's fitness over the N episodes must be equivalent by TOST
+  (``tost`` of :mod:`wnchl.experiments.stats`, α = ``CLOSED_LOOP_ALPHA``) within
+  ``CLOSED_LOOP_EQUIV_STD`` pooled standard deviations of the fitness. An equivalence test
+  needs episodes: with fewer than ``CLOSED_LOOP_MIN_EPISODES`` the verdict is
+  "inconclusive" (reported, and the report says how many episodes to run).
+  ``OBS_MATCH_ABS``: an observation of the C closed loop "matches" Python's when every
+  value is within it.
 """
 
 from __future__ import annotations
@@ -33,7 +48,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 ACTION_ABS: dict[str, float] = {"float64": 1e-9, "float32": 1e-4}
-FITNESS_REL: dict[str, float | None] = {"float64": 1e-6, "float32": None}
+FIXED_ACTION_ABS = 0.0
+LOCKSTEP_FLOOR_FACTOR = 4.0
+FITNESS_REL: dict[str, float | None] = {"float64": 1e-6, "float32": 1e-4}
+CLOSED_LOOP_ALPHA = 0.05
+CLOSED_LOOP_EQUIV_STD = 1.0
+CLOSED_LOOP_MIN_EPISODES = 20
 FLOAT32_FLOOR_FACTOR = 4.0
 QUANT_MAX_LSB = 4
 QUANT_MIN_EQUAL = 0.9
@@ -85,17 +105,25 @@ def compare_actions(
     dtype: str,
     activation_dtype: str = "float",
     floor: float | None = None,
+    arithmetic: str = "float",
 ) -> ActionComparison:
     """Judge free-running ``got`` (C) against ``want`` (Python) with the table above.
 
     ``floor``: float32 only, max |Python float32 - Python float64| on the same
-    observations (the drift float32 itself causes).
+    observations (the drift float32 itself causes). Fixed arithmetic: bit-identical.
     """
     mx = max_abs_diff(got, want)
     diff = np.abs(np.asarray(got, np.float64) - np.asarray(want, np.float64))
     eq = float(np.mean(diff == 0)) if diff.size else 1.0
     fails: list[str] = []
-    if activation_dtype == "int8":
+    if arithmetic == "fixed":
+        tol = "bit-identical (fixed point: the same integers as Python)"
+        if not (mx <= FIXED_ACTION_ABS and eq == 1.0):
+            fails.append(
+                f"{100 * (1 - eq):.2f}% of action values differ (max|Δa| {mx:.3e}); "
+                "fixed point must be bit-identical"
+            )
+    elif activation_dtype == "int8":
         lsb = 2.0 ** -QBITS["int8"]
         tol = (
             f"<= {QUANT_MAX_LSB} LSB ({QUANT_MAX_LSB * lsb:g}) and >= "

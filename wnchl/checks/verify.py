@@ -6,14 +6,22 @@ and *closed loop* (the C controller alone drives the simulator; fitness vs Pytho
 The C runs through the cffi bridge (:mod:`wnchl.cbridge`); the tolerances and why they
 are what they are: :mod:`wnchl.checks.compare`.
 
-A closed-loop fitness difference over the tolerance is *chaotic*, not a failure, when a
-Python run with its actions perturbed at the lockstep deviation also diverges: no two
-implementations that round differently could then agree (seen on the Ant: a 1e-15
-action perturbation changes a 200-step fitness from 1.2 to 28).
+Float exports: the float64 lockstep bound is measured on the policy (its rounding
+floor, :mod:`wnchl.checks.floor`). A closed-loop fitness difference over the tolerance
+is *chaotic*, not by itself a failure, when a Python run with its actions perturbed at
+the lockstep deviation also diverges: no two implementations that round differently
+could then agree (seen on the Ant: a 1e-15 action perturbation changes a 200-step
+fitness from 1.2 to 28). Chaotic episodes are judged together, by a TOST equivalence
+test of C's against Python's fitness over the episodes (:mod:`wnchl.checks.compare`).
+
+Fixed-point exports (``arithmetic="fixed"``) compute Python's integers: every lockstep
+action must be bit-identical and every closed-loop episode must end with exactly
+Python's fitness and step count.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -22,12 +30,18 @@ import numpy as np
 from wnchl.cbridge import CController, load_library
 from wnchl.checks.compare import (
     ACTION_ABS,
+    CLOSED_LOOP_ALPHA,
+    CLOSED_LOOP_EQUIV_STD,
+    CLOSED_LOOP_MIN_EPISODES,
     FITNESS_REL,
+    FIXED_ACTION_ABS,
+    LOCKSTEP_FLOOR_FACTOR,
     OBS_MATCH_ABS,
     max_abs_diff,
     one_step_excess,
     rel_diff,
 )
+from wnchl.checks.floor import floor_controller
 from wnchl.codegen.generate import generate
 from wnchl.errors import WnchlError
 from wnchl.export import MemoryReport, memory_report, to_cmodel
@@ -85,6 +99,8 @@ class EpisodeCheck:
     so this pins the semantics.
     closed_loop_matched_steps: closed-loop steps whose observation equals Python's
     closed-loop observation to 1e-6 (a chaotic simulator diverges after some steps).
+    lockstep_floor_max_abs: Python float64 vs the same model with its hidden neurons
+    permuted, fed the same observations: the rounding floor the float64 bound scales.
     chaotic: the fitnesses differed and a Python run whose actions were perturbed by
     the lockstep deviation also differed from Python by more than the tolerance:
     the simulator amplifies rounding, so the closed-loop fitness cannot be judged.
@@ -106,6 +122,9 @@ class EpisodeCheck:
     chaotic: bool | None
     fitness_perturbed_python: float | None
     nonfinite_obs: int
+    lockstep_floor_max_abs: float | None = None  # Python vs Python reordered (float64 floor)
+    lockstep_unequal_values: int = 0  # action values whose bits differ (fixed: must be 0)
+    nonfinite_obs_python: int = 0
 
 
 @dataclass
@@ -123,6 +142,13 @@ class VerifyReport:
     memory: MemoryReport
     failures: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
+    arithmetic: str = "float"
+    activation_dtype: str = "float"
+    lockstep_floor: float | None = None  # the measured float64 rounding floor
+    closed_loop_verdict: str = (
+        "exact"  # exact | within tolerance | equivalent | inconclusive | failed
+    )
+    closed_loop_tost_p: float | None = None
 
     def as_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -130,9 +156,10 @@ class VerifyReport:
         return d
 
     def to_text(self) -> str:
+        how = "integer fixed point, " + self.activation_dtype if self.arithmetic == "fixed" else ""
         lines = [
-            f"verify: {self.model}{f' M_w={self.mw}' if self.mw else ''} {self.dtype} "
-            f"on {self.task}, {len(self.episodes)} episode(s)"
+            f"verify: {self.model}{f' M_w={self.mw}' if self.mw else ''} "
+            f"{how or self.dtype} on {self.task}, {len(self.episodes)} episode(s)"
         ]
         for e in self.episodes:
             extra = ""
@@ -143,6 +170,10 @@ class VerifyReport:
                     f"float32 drift floor {e.float32_floor_max_abs:.2e}; "
                     f"float64 build {e.float64_lockstep_max_abs:.2e}"
                 )
+            if e.lockstep_floor_max_abs is not None:
+                extra += f"; rounding floor {e.lockstep_floor_max_abs:.2e}"
+            if self.arithmetic == "fixed":
+                extra += f"; {e.lockstep_unequal_values} action value(s) not bit-identical"
             lines.append(
                 f"  seed {e.seed}: lockstep max|Δa| {e.lockstep_max_abs:.2e}{extra} "
                 f"({e.steps_python} steps)"
@@ -160,10 +191,14 @@ class VerifyReport:
             if e.nonfinite_obs:
                 lines.append(f"    {e.nonfinite_obs} non-finite observation value(s) used as 0")
         ftol = self.fitness_rel_tol
-        fit_tol = "reported only" if ftol is None else f"tol {ftol:g}"
+        fit_tol = "exact" if ftol == 0 else f"tol {ftol:g}"
+        tost = ""
+        if self.closed_loop_tost_p is not None:
+            tost = f", TOST p {self.closed_loop_tost_p:.3g}"
         lines.append(
             f"  lockstep {self.lockstep_max_abs:.2e} (tol {self.lockstep_tol:g}); closed-loop "
-            f"fitness max rel diff {self.fitness_max_rel_diff:.2e} ({fit_tol})"
+            f"fitness max rel diff {self.fitness_max_rel_diff:.2e} ({fit_tol}): "
+            f"{self.closed_loop_verdict}{tost}"
         )
         lines += [f"  note: {n}" for n in self.notes]
         lines.append(self.memory.to_text())
@@ -188,19 +223,22 @@ class _Lockstep:
         c_exact: CController | None = None,
         ref: Controller | None = None,
         c_ref: CController | None = None,
+        alt: Controller | None = None,
     ) -> None:
         self.py, self.c, self.c_sync, self.c_exact, self.ref = py, c, c_sync, c_exact, ref
         self.c_ref = c_ref  # float64 C, free running beside ref: the semantics check
+        self.alt = alt  # float64 Python, sums in another order: the rounding floor
         self.n_in, self.n_out = py.n_in, py.n_out
 
     def reset(self) -> None:
-        for ctrl in (self.py, self.c, self.c_sync, self.c_exact, self.ref, self.c_ref):
+        for ctrl in (self.py, self.c, self.c_sync, self.c_exact, self.ref, self.c_ref, self.alt):
             if ctrl is not None:
                 ctrl.reset()
         self.max_abs = self.sync_abs = self.numpy_abs = self.floor_abs = self.ref_abs = 0.0
+        self.alt_abs = 0.0
         self.excess = -np.inf  # max over steps of C's error minus its allowance
         self.synced = False
-        self.nonfinite = 0
+        self.nonfinite = self.nonfinite_py = self.unequal = 0
 
     def step(self, obs: np.ndarray) -> np.ndarray:
         sync, exact_c = self.c_sync, self.c_exact
@@ -212,8 +250,11 @@ class _Lockstep:
                 exact_c.load_state(*state)
                 self.synced = True
         a_py = self.py.step(obs)
-        self.max_abs = max(self.max_abs, max_abs_diff(a_py, self.c.step(obs)))
+        a_c = self.c.step(obs)
+        self.max_abs = max(self.max_abs, max_abs_diff(a_py, a_c))
+        self.unequal += int(np.count_nonzero(np.asarray(a_py) != np.asarray(a_c)))
         self.nonfinite += self.c.last_nonfinite
+        self.nonfinite_py += int(np.sum(getattr(self.py, "last_nonfinite", 0)))
         if state is not None and sync is not None and exact_c is not None:
             exact = exact_c.step(obs)
             e_c = max_abs_diff(sync.step(obs), exact)
@@ -221,11 +262,14 @@ class _Lockstep:
             self.sync_abs = max(self.sync_abs, e_c)
             self.numpy_abs = max(self.numpy_abs, e_np)
             self.excess = max(self.excess, one_step_excess(e_c, e_np))
+        a_ref = a_py
         if self.ref is not None:
             a_ref = self.ref.step(obs)
             self.floor_abs = max(self.floor_abs, max_abs_diff(a_py, a_ref))
             if self.c_ref is not None:
                 self.ref_abs = max(self.ref_abs, max_abs_diff(a_ref, self.c_ref.step(obs)))
+        if self.alt is not None:  # float64, beside Python float64 (py, or ref for float32)
+            self.alt_abs = max(self.alt_abs, max_abs_diff(a_ref, self.alt.step(obs)))
         return np.asarray(a_py, dtype=np.float64)
 
 
@@ -256,6 +300,8 @@ def verify(
     model: str | None = None,
     mw: int | None = None,
     name: str = "policy",
+    arithmetic: str = "float",
+    activation_dtype: str | None = None,
 ) -> VerifyReport:
     """Check the C export of ``policy`` against its Python controller on ``task``.
 
@@ -263,15 +309,22 @@ def verify(
         policy: a :class:`wnchl.Policy` (converted first when ``model`` / ``mw`` given).
         task: a Task or preset name; default the policy's own task.
         episodes: episodes K, with env seeds ``seed, seed + 1, ...``.
-        dtype: ``"float64"`` or ``"float32"`` (both the C export and the Python model).
+        dtype: ``"float64"`` or ``"float32"`` (both the C export and the Python model);
+            fixed arithmetic has a float32 interface and ignores it.
         max_steps: cap on episode length (default: the task's).
+        arithmetic, activation_dtype: ``"fixed"`` checks the integer export (int8 / int16).
 
-    Pass/fail: lockstep within ``ACTION_ABS`` (float32: the synced one-step figure);
-    float64 closed-loop fitness within 1e-6 relative unless the episode is chaotic
-    (see :class:`EpisodeCheck`), which is reported as a note instead.
+    Pass/fail (tolerances: :mod:`wnchl.checks.compare`): fixed point, every action
+    bit-identical and every closed-loop fitness and step count equal; float64, lockstep
+    within the larger of 1e-9 and 4x the measured rounding floor; float32, the synced
+    one-step figure; float closed loop within ``FITNESS_REL`` unless chaotic, and chaotic
+    episodes equivalent by TOST over the episodes (inconclusive with too few).
     """
     if episodes < 1:
         raise VerifyError(f"episodes must be >= 1, got {episodes}")
+    fixed = arithmetic == "fixed"
+    if fixed:
+        dtype = "float32"
     if model is not None or mw is not None:
         to_cmodel(policy, name=name, dtype=dtype, model=model, mw=mw)  # same checks as export
         policy = policy.with_model(model or policy.model, mw=mw)
@@ -284,26 +337,37 @@ def verify(
             f"policy sizes {'-'.join(map(str, policy.sizes))} do not fit task {task_obj.name} "
             f"({task_obj.n_in} observations, {task_obj.n_out} actions)"
         )
-    cm = to_cmodel(policy, name=name, dtype=dtype)
+    cm = to_cmodel(
+        policy, name=name, dtype=dtype, arithmetic=arithmetic, activation_dtype=activation_dtype
+    )
+    adt = cm.activation_dtype
     src = generate(cm)
     lib = load_library(cm, src)
-    is32 = dtype == "float32"
+    is32 = dtype == "float32" and not fixed
     exact = load_library(to_cmodel(policy, name=name, dtype="float64")) if is32 else None
     np_dtype = np.float32 if is32 else np.float64
     steps_cap = max_steps if max_steps is not None else task_obj.max_steps
-    tol_lock, tol_fit = ACTION_ABS[dtype], FITNESS_REL[dtype]
+    tol_fit = 0.0 if fixed else FITNESS_REL[dtype]
+    assert tol_fit is not None
+
+    def python_controller() -> Controller:
+        if fixed:
+            return policy.controller(arithmetic="fixed", activation_dtype=adt)
+        return policy.controller(dtype=np_dtype)
+
     checks: list[EpisodeCheck] = []
     env = task_obj.make_env(seed)
     try:
         for e in range(episodes):
             s = seed + e
             lock = _Lockstep(
-                policy.controller(dtype=np_dtype),
+                python_controller(),
                 lib.controller(),
                 c_sync=lib.controller() if is32 else None,
                 c_exact=exact.controller() if exact is not None else None,
                 ref=policy.controller(dtype=np.float64) if is32 else None,
                 c_ref=exact.controller() if exact is not None else None,
+                alt=None if fixed else floor_controller(policy, np.float64),
             )
             r_py = run_episode(
                 lock, env, task_obj.make_fitness(), seed=s, max_steps=steps_cap, record=True
@@ -319,7 +383,7 @@ def verify(
             matched = int(t if same.all() else np.argmin(same))
             rel = rel_diff(r_c.fitness, r_py.fitness)
             chaotic = twin = None
-            if tol_fit is not None and rel > tol_fit:
+            if not fixed and rel > tol_fit:
                 delta = max(lock.max_abs if np.isfinite(lock.max_abs) else 0.0, 1e-15)
                 probe = _Perturbed(policy.controller(dtype=np_dtype), delta, s)
                 twin = run_episode(
@@ -344,48 +408,30 @@ def verify(
                     chaotic=chaotic,
                     fitness_perturbed_python=twin,
                     nonfinite_obs=lock.nonfinite,
+                    lockstep_floor_max_abs=None if fixed else lock.alt_abs,
+                    lockstep_unequal_values=lock.unequal,
+                    nonfinite_obs_python=lock.nonfinite_py,
                 )
             )
     finally:
         env.close()
-    rel_max = max(c.fitness_rel_diff for c in checks)
-    failures, notes = [], []
-    if is32 and all(c.float32_excess is not None for c in checks):
-        gated = max(_given(c.lockstep_synced_max_abs) for c in checks)
-        worst = max(checks, key=lambda c: _given(c.float32_excess))
-        if not _given(worst.float32_excess) <= 0:
-            failures.append(
-                f"lockstep one-step error {worst.lockstep_synced_max_abs:.3e} > {tol_lock:g} "
-                f"and > numpy's own float32 error {worst.numpy_synced_max_abs:.3e}"
-            )
-        elif gated > tol_lock:
-            notes.append(
-                f"one-step error {gated:.2e} > {tol_lock:g} but within numpy float32's "
-                f"own ({max(_given(c.numpy_synced_max_abs) for c in checks):.2e}): large state"
-            )
-        sem = max(_given(c.float64_lockstep_max_abs) for c in checks)
-        if not sem <= ACTION_ABS["float64"]:
-            failures.append(
-                f"float64 build of the same export: lockstep {sem:.3e} > {ACTION_ABS['float64']:g}"
-            )
-    else:  # float64, or a Python controller that does not expose its state
+    failures: list[str] = []
+    notes: list[str] = []
+    floor = None if fixed else max(_given(c.lockstep_floor_max_abs) for c in checks)
+    if fixed:
+        gated, tol_lock = _judge_fixed_lockstep(checks, failures)
+    elif is32:
+        gated, tol_lock = _judge_float32_lockstep(checks, _given(floor), failures, notes)
+    else:
+        tol_lock = max(ACTION_ABS["float64"], LOCKSTEP_FLOOR_FACTOR * _given(floor))
         gated = max(c.lockstep_max_abs for c in checks)
         if not gated <= tol_lock:
-            failures.append(f"lockstep max|Δa| {gated:.3e} > {tol_lock:g}")
-    if tol_fit is not None:
-        bad = [c for c in checks if c.fitness_rel_diff > tol_fit and not c.chaotic]
-        if bad:
             failures.append(
-                f"closed-loop fitness rel diff {max(c.fitness_rel_diff for c in bad):.3e} > "
-                f"{tol_fit:g} (seed {bad[0].seed}; not explained by chaos)"
+                f"lockstep max|Δa| {gated:.3e} > {tol_lock:.3g} (the larger of "
+                f"{ACTION_ABS['float64']:g} and {LOCKSTEP_FLOOR_FACTOR:g} x the rounding "
+                f"floor {floor:.3g})"
             )
-    chaotic_seeds = [c.seed for c in checks if c.chaotic]
-    if chaotic_seeds:
-        notes.append(
-            f"seed(s) {chaotic_seeds}: the simulator amplifies rounding-level action differences "
-            "(a Python run perturbed by the lockstep deviation diverges too), so their "
-            "closed-loop fitness is reported, not judged"
-        )
+    verdict, tost_p = _judge_closed_loop(checks, tol_fit, fixed, failures, notes)
     return VerifyReport(
         task=task_obj.name,
         model=policy.model,
@@ -394,10 +440,131 @@ def verify(
         episodes=checks,
         lockstep_max_abs=gated,
         lockstep_tol=tol_lock,
-        fitness_max_rel_diff=rel_max,
+        fitness_max_rel_diff=max(c.fitness_rel_diff for c in checks),
         fitness_rel_tol=tol_fit,
         passed=not failures,
         memory=memory_report(cm, src),
         failures=failures,
         notes=notes,
+        arithmetic=arithmetic,
+        activation_dtype=adt,
+        lockstep_floor=floor,
+        closed_loop_verdict=verdict,
+        closed_loop_tost_p=tost_p,
     )
+
+
+def _judge_fixed_lockstep(checks: list[EpisodeCheck], failures: list[str]) -> tuple[float, float]:
+    gated = max(c.lockstep_max_abs for c in checks)
+    unequal = sum(c.lockstep_unequal_values for c in checks)
+    if unequal or not gated <= FIXED_ACTION_ABS:
+        failures.append(
+            f"lockstep: {unequal} action value(s) differ from Python's (max|Δa| {gated:.3e}); "
+            "fixed point must be bit-identical"
+        )
+    bad = [c for c in checks if c.nonfinite_obs != c.nonfinite_obs_python]
+    if bad:
+        failures.append(
+            f"non-finite observation counts differ (seed {bad[0].seed}: C {bad[0].nonfinite_obs}, "
+            f"Python {bad[0].nonfinite_obs_python})"
+        )
+    return gated, FIXED_ACTION_ABS
+
+
+def _judge_float32_lockstep(
+    checks: list[EpisodeCheck], floor64: float, failures: list[str], notes: list[str]
+) -> tuple[float, float]:
+    tol_lock = ACTION_ABS["float32"]
+    if not all(c.float32_excess is not None for c in checks):
+        gated = max(c.lockstep_max_abs for c in checks)
+        if not gated <= tol_lock:
+            failures.append(f"lockstep max|Δa| {gated:.3e} > {tol_lock:g}")
+        return gated, tol_lock
+    gated = max(_given(c.lockstep_synced_max_abs) for c in checks)
+    worst = max(checks, key=lambda c: _given(c.float32_excess))
+    if not _given(worst.float32_excess) <= 0:
+        failures.append(
+            f"lockstep one-step error {worst.lockstep_synced_max_abs:.3e} > {tol_lock:g} "
+            f"and > numpy's own float32 error {worst.numpy_synced_max_abs:.3e}"
+        )
+    elif gated > tol_lock:
+        notes.append(
+            f"one-step error {gated:.2e} > {tol_lock:g} but within numpy float32's "
+            f"own ({max(_given(c.numpy_synced_max_abs) for c in checks):.2e}): large state"
+        )
+    sem = max(_given(c.float64_lockstep_max_abs) for c in checks)
+    tol64 = max(ACTION_ABS["float64"], LOCKSTEP_FLOOR_FACTOR * floor64)
+    if not sem <= tol64:
+        failures.append(
+            f"float64 build of the same export: lockstep {sem:.3e} > {tol64:.3g} "
+            f"(rounding floor {floor64:.3g})"
+        )
+    return gated, tol_lock
+
+
+def _judge_closed_loop(
+    checks: Sequence[Any],
+    tol_fit: float,
+    fixed: bool,
+    failures: list[str],
+    notes: list[str],
+) -> tuple[str, float | None]:
+    """The closed-loop verdict: exact (fixed), within tolerance, equivalent (TOST over the
+    episodes, when some are chaotic), inconclusive (too few episodes for TOST), failed.
+
+    ``checks``: per-episode records with ``seed``, ``fitness_c``, ``fitness_python``,
+    ``steps_c``, ``steps_python``, ``fitness_rel_diff`` and ``chaotic`` (host
+    :class:`EpisodeCheck` or target episodes alike)."""
+    if fixed:
+        bad = [c for c in checks if c.fitness_c != c.fitness_python or c.steps_c != c.steps_python]
+        if bad:
+            b = bad[0]
+            failures.append(
+                f"closed loop (seed {b.seed}): C fitness {b.fitness_c!r} in {b.steps_c} steps, "
+                f"Python {b.fitness_python!r} in {b.steps_python}; fixed point must match exactly"
+            )
+            return "failed", None
+        return "exact", None
+    bad = [c for c in checks if c.fitness_rel_diff > tol_fit and not c.chaotic]
+    if bad:
+        failures.append(
+            f"closed-loop fitness rel diff {max(c.fitness_rel_diff for c in bad):.3e} > "
+            f"{tol_fit:g} (seed {bad[0].seed}; not explained by chaos)"
+        )
+        return "failed", None
+    chaotic = [c.seed for c in checks if c.chaotic]
+    if not chaotic:
+        return "within tolerance", None
+    n = len(checks)
+    if n < CLOSED_LOOP_MIN_EPISODES:
+        notes.append(
+            f"seed(s) {chaotic}: the simulator amplifies rounding-level action differences (a "
+            "Python run perturbed by the lockstep deviation diverges too); their fitness is "
+            f"judged by a TOST equivalence test over >= {CLOSED_LOOP_MIN_EPISODES} episodes, "
+            f"so with {n} the closed loop is inconclusive (run --episodes "
+            f"{CLOSED_LOOP_MIN_EPISODES}, or verify a fixed-point export: it must match exactly)"
+        )
+        return "inconclusive", None
+    from wnchl.experiments.stats import tost
+
+    f_c = np.array([c.fitness_c for c in checks])
+    f_py = np.array([c.fitness_python for c in checks])
+    spread = float(np.concatenate([f_c, f_py]).std(ddof=1))
+    if spread == 0.0:
+        p = 0.0 if np.array_equal(f_c, f_py) else 1.0
+    else:
+        p = tost(f_c, f_py, CLOSED_LOOP_EQUIV_STD * spread).pvalue
+    if not p < CLOSED_LOOP_ALPHA:
+        failures.append(
+            f"closed loop: C's fitness over {n} episodes is not shown equivalent to Python's "
+            f"(TOST p {p:.3g} >= {CLOSED_LOOP_ALPHA:g}, bound {CLOSED_LOOP_EQUIV_STD:g} std = "
+            f"{CLOSED_LOOP_EQUIV_STD * spread:.3g}; mean C {f_c.mean():.4g}, "
+            f"Python {f_py.mean():.4g})"
+        )
+        return "failed", p
+    notes.append(
+        f"seed(s) {chaotic} chaotic: C's fitness over the {n} episodes is equivalent to "
+        f"Python's by TOST (p {p:.3g} < {CLOSED_LOOP_ALPHA:g}, bound "
+        f"{CLOSED_LOOP_EQUIV_STD:g} std of the fitness)"
+    )
+    return "equivalent", p

@@ -17,6 +17,7 @@ import numpy as np
 from wnchl.errors import WnchlError
 from wnchl.limits import MAX_EPISODES, check_mw, check_seed, check_workers, integer
 from wnchl.outputs import check_output_file, write_output
+from wnchl.vocab import ACTIVATION_DTYPES, ARITHMETICS
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -33,6 +34,16 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--model", choices=("hl", "nchl", "wnchl"), help="convert the policy first")
     p.add_argument("--mw", type=int, help="window length for --model wnchl")
     p.add_argument("--max-steps", type=int, help="episode length limit (the task's own)")
+    p.add_argument(
+        "--arithmetic",
+        choices=ARITHMETICS,
+        help="controller arithmetic (default: the one the policy was trained with, else float)",
+    )
+    p.add_argument(
+        "--activation-dtype",
+        choices=ACTIVATION_DTYPES,
+        help="stored activations (default: the policy's; float, or int8 with fixed)",
+    )
     p.add_argument("--workers", type=int, default=1, help="local worker processes (1)")
     p.add_argument("--json", metavar="FILE", help="also write the scores as JSON")
     p.set_defaults(func=run)
@@ -87,6 +98,14 @@ def run(args: argparse.Namespace) -> int:
         agent = agent.with_model(args.model, mw=args.mw)
     elif args.mw is not None:
         raise WnchlError("--mw goes with --model wnchl")
+    arith = adt = None
+    if hasattr(agent, "with_model"):
+        from wnchl.policy import Deployment, arithmetic_of
+
+        arith, adt = arithmetic_of(agent, args.arithmetic, args.activation_dtype)
+        agent = Deployment(agent, arith, adt)
+    elif args.arithmetic is not None or args.activation_dtype is not None:
+        raise WnchlError("--arithmetic / --activation-dtype apply to a policy, not a baseline")
     task = task_for_policy(agent, task_name) if hasattr(agent, "sizes") else make_task(task_name)
     seeds = eval_seeds(args.seed, args.episodes)
     scores = evaluate_policy(
@@ -95,6 +114,8 @@ def run(args: argparse.Namespace) -> int:
     label = getattr(agent, "model", args.policy)
     if getattr(agent, "mw", None):
         label += f" (mw={agent.mw})"
+    if arith == "fixed" or adt not in (None, "float"):
+        label += f" [{arith}, activations {adt}]"
     print(
         f"{task_name} {label}: mean {scores.mean():.6g} ± {scores.std():.3g} over "
         f"{len(scores)} episodes (median {np.median(scores):.6g}, min {scores.min():.6g}, "
@@ -109,6 +130,8 @@ def run(args: argparse.Namespace) -> int:
                     "task": task_name,
                     "model": getattr(agent, "model", None),
                     "mw": getattr(agent, "mw", None),
+                    "arithmetic": arith,
+                    "activation_dtype": adt,
                     "seed": args.seed,
                     "seeds": seeds,
                     "scores": scores.tolist(),

@@ -7,7 +7,11 @@ helpers), NAME.memory.json / .txt.
 ``--target T`` (host, cortex-m4, cortex-m0plus, atmega328p, atmega2560) cross-compiles
 a minimal firmware, reports flash / RAM / stack from the toolchain (NAME.T.json) and
 fails when the controller does not fit the chip. ``--activation-dtype int8|int16``
-stores activations as Q7 / Q15. ``--arduino`` also writes an Arduino library DIR/NAME/.
+stores activations as Q7 / Q15. ``--arithmetic fixed`` exports the integer controller
+(wnchl_kernel_fixed.h: Q7 / Q15 activations, integer rules and sums, float only for the
+observations in and actions out), bit-identical to ``policy.controller(arithmetic=
+"fixed")``; a policy trained with ``--arithmetic fixed`` exports that way by default.
+``--arduino`` also writes an Arduino library DIR/NAME/.
 """
 
 from __future__ import annotations
@@ -17,7 +21,7 @@ from pathlib import Path
 
 from wnchl.limits import check_mw
 from wnchl.outputs import check_output_dir
-from wnchl.vocab import ACTIVATION_DTYPES, DTYPES, MODELS
+from wnchl.vocab import ACTIVATION_DTYPES, ARITHMETICS, DTYPES, MODELS
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -41,8 +45,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--activation-dtype",
         choices=ACTIVATION_DTYPES,
-        default="float",
-        help="stored activations: the real type (float, default) or Q15 / Q7",
+        default=None,
+        help="stored activations: the real type (float, default) or Q15 / Q7 (int8 with fixed)",
+    )
+    p.add_argument(
+        "--arithmetic",
+        choices=ARITHMETICS,
+        default=None,
+        help="float or fixed (integer) arithmetic (default: the policy's own, else float)",
     )
     p.add_argument(
         "--target",
@@ -69,22 +79,23 @@ def policy_path(spec: str) -> Path:
 
 def run(args: argparse.Namespace) -> int:
     import wnchl
-    from wnchl.c_runtime import RUNTIME_HEADERS
+    from wnchl.c_runtime import runtime_headers
     from wnchl.export import check_name, export_arduino, export_policy
+    from wnchl.policy import arithmetic_of
 
     if args.mw is not None:
         check_mw(args.mw, "--mw")
     check_name(args.name)
-    written = [f"{args.name}.{ext}" for ext in ("h", "c", "memory.json", "memory.txt")]
-    written += [*RUNTIME_HEADERS, f"{args.name}.{args.target}.json", args.name]
-    check_output_dir(args.out, "--out", written)
-    adt = args.activation_dtype
     target = None
     if args.target:
         from wnchl.targets import check_cmodel, get_target
 
         target = get_target(args.target)
     policy = wnchl.load_policy(policy_path(args.policy))
+    arith, adt = arithmetic_of(policy, args.arithmetic, args.activation_dtype)
+    written = [f"{args.name}.{ext}" for ext in ("h", "c", "memory.json", "memory.txt")]
+    written += [*runtime_headers(arith), f"{args.name}.{args.target}.json", args.name]
+    check_output_dir(args.out, "--out", written)
     if adt in ("int8", "int16") and policy.input_activation == "identity":
         print(
             f"note: with input_activation=identity, {adt} storage clips observations to "
@@ -99,6 +110,7 @@ def run(args: argparse.Namespace) -> int:
         mw=args.mw,
         measure=not args.no_measure,
         activation_dtype=adt,
+        arithmetic=arith,
     )
     for p in res.paths:
         print(f"wrote {p}")

@@ -15,7 +15,7 @@ from wnchl.errors import ConfigError
 from wnchl.es import STRATEGIES
 from wnchl.parallel import BACKENDS
 from wnchl.train import load_config_file, make_config, resume, train
-from wnchl.vocab import MODELS
+from wnchl.vocab import ACTIVATION_DTYPES, ARITHMETICS, MODELS
 
 # (flag, type, help); the config key is the flag without dashes.
 _FLAGS: list[tuple[str, Any, str]] = [
@@ -39,6 +39,12 @@ _FLAGS: list[tuple[str, Any, str]] = [
     ("--eta", float, "fixed η for every rule (the task's own setting by default)"),
     ("--input-activation", str, "φ on observations: tanh or identity (tanh)"),
     ("--w0", str, "initial weights of hl/nchl: zeros or uniform (zeros)"),
+    ("--arithmetic", str, f"controller arithmetic: {', '.join(ARITHMETICS)} (float)"),
+    (
+        "--activation-dtype",
+        str,
+        f"stored activations: {', '.join(ACTIVATION_DTYPES)} (float; int8 with fixed)",
+    ),
     ("--workers", int, "evaluation workers (1)"),
     ("--backend", str, f"evaluation backend: {', '.join(BACKENDS)} (process)"),
     ("--address", str, "ray cluster address (default: start a local Ray)"),

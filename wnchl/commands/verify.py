@@ -6,11 +6,21 @@ the task; reports its fitness beside Python's. Tolerances: float64 lockstep <= 1
 and fitness equal to 1e-6 relative; float32 lockstep <= 1e-4 (fitness reported).
 Exit code 1 when a tolerance fails.
 
+``--arithmetic fixed`` checks the integer export (``--activation-dtype int8|int16``;
+default: the arithmetic the policy was trained with): every action must be bit-identical
+to Python's and every closed-loop episode must end with exactly Python's fitness and
+step count. Float exports: the float64 lockstep bound is the larger of 1e-9 and 4x the
+policy's measured rounding floor; chaotic closed loops are judged by a TOST over the
+episodes (inconclusive with fewer than 20).
+
 ``--target T`` instead runs the export on an emulated microcontroller (simavr for AVR,
 qemu mps2 for Cortex-M): a recorded observation sequence from a Python episode of the
 task (``--max-steps``, default 200, fewer when the chip's flash is small) is replayed
 on the target and its actions are compared with the Python model's; reports the cost
 per step (cycles on simavr, instructions on qemu) and the stack high-water mark.
+``--target T --live`` runs the firmware on the emulator inside the simulator loop
+instead (observations in and actions out over the emulator's I/O, one step at a time):
+``--episodes`` closed-loop episodes, judged against Python as on the host.
 """
 
 from __future__ import annotations
@@ -22,7 +32,7 @@ from typing import TYPE_CHECKING
 from wnchl.errors import WnchlError
 from wnchl.limits import MAX_EPISODES, check_mw, check_seed, integer
 from wnchl.outputs import check_output_file, write_output
-from wnchl.vocab import ACTIVATION_DTYPES, DTYPES, MODELS
+from wnchl.vocab import ACTIVATION_DTYPES, ARITHMETICS, DTYPES, MODELS
 
 if TYPE_CHECKING:
     from wnchl.policy import Policy
@@ -58,8 +68,20 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--activation-dtype",
         choices=ACTIVATION_DTYPES,
-        default="float",
-        help="stored activations of the --target export (default float)",
+        default=None,
+        help="stored activations of the export (default float; int8 with fixed; a float "
+        "export with int8 / int16 storage is checked with --target)",
+    )
+    p.add_argument(
+        "--arithmetic",
+        choices=ARITHMETICS,
+        default=None,
+        help="float or fixed (integer) export (default: the policy's own, else float)",
+    )
+    p.add_argument(
+        "--live",
+        action="store_true",
+        help="with --target: run the firmware on the emulator inside the simulator loop",
     )
     p.set_defaults(func=run)
 
@@ -76,12 +98,21 @@ def run(args: argparse.Namespace) -> int:
     args.json = check_output_file(args.json, "--json") if args.json is not None else None
     if args.max_steps is not None and args.max_steps < 1:
         raise WnchlError(f"--max-steps must be >= 1, got {args.max_steps}")
-    if args.activation_dtype != "float" and not args.target:
-        raise WnchlError(
-            "--activation-dtype applies to a --target run; add --target host "
-            "to check a quantised export on this machine"
-        )
+    if args.live and not args.target:
+        raise WnchlError("--live runs the firmware on an emulated chip: give --target T")
     policy = wnchl.load_policy(policy_path(args.policy))
+    from wnchl.policy import arithmetic_of
+
+    args.arithmetic, args.activation_dtype = arithmetic_of(
+        policy, args.arithmetic, args.activation_dtype
+    )
+    if args.arithmetic == "fixed" and args.dtype == "float64":
+        raise WnchlError("a fixed-point export has a float32 interface: drop --dtype float64")
+    if args.activation_dtype != "float" and args.arithmetic == "float" and not args.target:
+        raise WnchlError(
+            "--activation-dtype with float arithmetic applies to a --target run; add "
+            "--target host to check a quantised export on this machine"
+        )
     if args.target:
         return _run_target(args, policy)
     rep = verify(
@@ -94,6 +125,8 @@ def run(args: argparse.Namespace) -> int:
         model=args.model,
         mw=args.mw,
         name=args.name,
+        arithmetic=args.arithmetic,
+        activation_dtype=args.activation_dtype,
     )
     print(rep.to_text())
     if args.json:
@@ -102,7 +135,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run_target(args: argparse.Namespace, policy: Policy) -> int:
-    from wnchl.checks.on_target import record_observations, verify_on_target
+    from wnchl.checks.on_target import record_episode, verify_live, verify_on_target
     from wnchl.export import to_cmodel
     from wnchl.targets import get_target, replay_steps
 
@@ -113,20 +146,44 @@ def _run_target(args: argparse.Namespace, policy: Policy) -> int:
     task = args.task or getattr(policy, "task", None)
     if task is None:
         raise WnchlError("no task given and the policy names none (use --task)")
-    cm = to_cmodel(policy, name=args.name, dtype=dtype, activation_dtype=args.activation_dtype)
+    adt, arith = args.activation_dtype, args.arithmetic
+    if args.live:
+        chk = verify_live(
+            policy,
+            target,
+            task,
+            episodes=args.episodes,
+            seed=args.seed,
+            max_steps=args.max_steps,
+            name=args.name,
+            dtype=dtype,
+            activation_dtype=adt,
+            arithmetic=arith,
+        )
+        print(chk.to_text())
+        if args.json:
+            write_output(args.json, json.dumps(chk.as_dict(), indent=2, default=float) + "\n")
+        return 0 if chk.passed else 1
+    cm = to_cmodel(policy, name=args.name, dtype=dtype, activation_dtype=adt, arithmetic=arith)
     wanted = args.max_steps or 200
     steps = replay_steps(cm, target, wanted)
     if steps < wanted:
         print(f"note: {target.name}'s flash holds {steps} of {wanted} recorded steps")
-    obs = record_observations(policy, task, steps=steps, seed=args.seed)
+    obs, fit, n = record_episode(
+        policy, task, steps=steps, seed=args.seed, activation_dtype=adt, arithmetic=arith
+    )
     chk = verify_on_target(
         policy,
         target,
         observations=obs,
         name=args.name,
         dtype=dtype,
-        activation_dtype=args.activation_dtype,
+        activation_dtype=adt,
         rec_source=f"{task}, seed {args.seed}",
+        arithmetic=arith,
+        seed=args.seed,
+        fitness_python=fit,
+        steps_python=n,
     )
     print(chk.to_text())
     if args.json:

@@ -85,6 +85,12 @@ class Format:
         """int64 table: direct (Q7) or interpolation knots (Q15), tanh of non-negative z."""
         return _tanh_table(self)
 
+    @cached_property
+    def signed_table(self) -> np.ndarray:
+        """Direct tables only: tanh of every z in [-zmax, zmax] (index z + zmax)."""
+        t = self.tanh_table
+        return np.concatenate([-t[:0:-1], t])
+
     @property
     def zmax(self) -> int:
         """|z| in format F_z above which tanh is saturated (the last table entry)."""
@@ -222,7 +228,9 @@ def tanh_unsigned(z: np.ndarray, fmt: Format) -> np.ndarray:
 
 
 def tanh_fixed(z: np.ndarray, fmt: Format) -> np.ndarray:
-    """Odd-symmetric table tanh of z (format F_z, any sign) in Q(B)."""
+    """Odd-symmetric table tanh of z (format F_z, any sign, |z| <= zmax) in Q(B)."""
+    if fmt.interp_bits == 0:  # direct: one lookup in the table mirrored around 0
+        return fmt.signed_table[z + fmt.zmax]
     y = tanh_unsigned(np.abs(z), fmt)
     return np.where(z < 0, -y, y)
 

@@ -75,6 +75,11 @@ def synapse_rules(rules: np.ndarray, fmt: Format) -> dict[str, np.ndarray]:
     return out
 
 
+def _shr_int(v: int, e: int) -> int:
+    """shr for one Python int."""
+    return v >> min(e, 62) if e >= 0 else v << -e
+
+
 class FixedBase:
     """Shared interface: reset(), step(obs) -> float32 actions, counts of bad values."""
 
@@ -285,41 +290,46 @@ class FixedWNcHL(FixedBase):
             self.phi.append(phi)
 
     def _forward1(self) -> None:
-        """The same arithmetic for one controller: 1-D arrays, shifts as Python ints."""
+        """The same arithmetic for one controller: 1-D arrays, the few layer sums and their
+        shifts as Python ints (fewer numpy calls; tests check it against the batch)."""
         fmt, b, lg = self.fmt, self.fmt.bits, self.lg
-        wb = fmt.wide_bits - 2
+        wb, cap = fmt.wide_bits - 2, fmt.phi_cap
         kfill = self.filled
-        fpp = [int(f) for f in self._fpp[0]]
+        fa, f1, fc, fd = (int(f) for f in self._fpp[0])
         act, win = self.act[0], self.window[0]
-        hb, hlg = 1 << (b - 1), (1 << (b + lg - 1))
+        hb, bl = 1 << (b - 1), b + lg
+        hbl = 1 << (bl - 1)
         self.phi = []
         for pre, post, eta_i, a_i, c_i, d_i, eta_j, b_j, c_j, d_j in self._layers1:
             x = act[pre]
             xs = np.stack([x, (eta_i * x + hb) >> b])  # (2, n_in): [x, x̃]
-            m = (xs[:, None, :] * win[None, :, pre] + hb) >> b  # (2, M, n_in)
-            s_a = (m @ a_i).sum(axis=1)  # (2,)
-            s_c = m @ c_i  # (2, M)
-            s_1 = xs.sum(axis=1)
-            s_d = xs @ d_i
-            phi = fmt.phi_cap
-            for f, v in zip(fpp, (s_a, s_1, s_c, s_d), strict=True):
-                phi = min(
-                    phi, f + wb - int(np.bitwise_or.reduce(np.abs(v), axis=None)).bit_length()
-                )
-            v_a, v_1, v_d = (
-                shr(v, f - phi) for v, f in ((s_a, fpp[0]), (s_1, fpp[1]), (s_d, fpp[3]))
+            m = (xs[:, None, :] * win[:, pre] + hb) >> b  # (2, M, n_in)
+            s_a = (m @ a_i).sum(axis=1).tolist()  # [t, s]
+            s_1 = xs.sum(axis=1).tolist()
+            s_d = (xs @ d_i).tolist()
+            s_c = (m @ c_i).tolist()  # [[t per slot], [s per slot]]
+            need = [
+                max(abs(v) for v in s_a).bit_length(),
+                max(abs(v) for v in s_1).bit_length(),
+                max(abs(v) for r in s_c for v in r).bit_length(),
+                max(abs(v) for v in s_d).bit_length(),
+            ]
+            phi = min(
+                cap, fa + wb - need[0], f1 + wb - need[1], fc + wb - need[2], fd + wb - need[3]
             )
-            v_c = shr(s_c, fpp[2] - phi)
-            g_a = v_a[1] + ((eta_j * v_a[0] + hb) >> b)
-            g_1 = v_1[1] + ((eta_j * v_1[0] + hb) >> b)
-            g_d = v_d[1] + ((eta_j * v_d[0] + hb) >> b)
-            g_c = v_c[1][:, None] + ((eta_j * v_c[0][:, None] + hb) >> b)  # (M, n_out)
+            # operand rows [A, 1, D, C_1 .. C_M], t and s: the sums floor-shifted by f'' - Φ
+            shifts = [fa - phi, f1 - phi, fd - phi] + [fc - phi] * self.mw
+            t = [s_a[0], s_1[0], s_d[0], *s_c[0]]
+            u = [s_a[1], s_1[1], s_d[1], *s_c[1]]
+            v_t = np.array([_shr_int(v, e) for v, e in zip(t, shifts, strict=True)])
+            v_s = np.array([_shr_int(v, e) for v, e in zip(u, shifts, strict=True)])
+            g = v_s[:, None] + ((eta_j * v_t[:, None] + hb) >> b)  # (3 + M, n_out)
             qw = win[:, post]
             two_z = (
-                g_a
-                + b_j * ((qw.sum(axis=0) * g_1 + hlg) >> (b + lg))
-                + c_j * (((qw * g_c).sum(axis=0) + hlg) >> (b + lg))
-                + d_j * rnd(kfill * g_d, lg)
+                g[0]
+                + b_j * ((qw.sum(axis=0) * g[1] + hbl) >> bl)
+                + c_j * (((qw * g[3:]).sum(axis=0) + hbl) >> bl)
+                + d_j * rnd(kfill * g[2], lg)
             )
             act[post] = self._act(to_zfrac(two_z, phi + 1 - fmt.zfrac, fmt))
             self.phi.append(np.array([phi]))
