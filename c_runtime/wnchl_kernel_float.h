@@ -27,7 +27,7 @@
  *   WNCHL_STATE        the state struct (NAME_state_t): act[], and window[][], head,
  *                      filled (WNcHL) or w[] (HL, NcHL)
  *   WNCHL_INDEX        unsigned type that holds every neuron and synapse index
- *   WNCHL_INPUT_TANH   1: layer 0 = tanh(obs); 0: layer 0 = obs
+ *   WNCHL_INPUT_TANH   1: layer 0 = tanh(obs); 0: layer 0 = obs clamped to ±WNCHL_OBS_BOUND
  *   WNCHL_N_IN, WNCHL_N_OUT, WNCHL_N_NEURONS, WNCHL_N_SYNAPSES, WNCHL_MW
  *   WNCHL_ETA(g)       η of neuron g (NcHL, WNcHL)
  *   WNCHL_A, WNCHL_B, WNCHL_C, WNCHL_D      rule tables of NcHL / WNcHL: A for neurons
@@ -60,10 +60,14 @@
 #define WNCHL_RD(t, i) WNCHL_ROM_F32(&(t)[i])
 #endif
 
+/* Identity inputs are clamped to ±WNCHL_OBS_BOUND (wnchl.models.bounds.OBS_BOUND): one
+ * observation of 1e308 / 3e38 no longer turns every later action into NaN. */
 #if WNCHL_INPUT_TANH
 #define WNCHL_PHI(x) WNCHL_TANH(x)
+#elif WNCHL_F64
+#define WNCHL_PHI(x) wnchl_clamp_f64((x), WNCHL_OBS_BOUND)
 #else
-#define WNCHL_PHI(x) (x)
+#define WNCHL_PHI(x) wnchl_clamp_f32((x), (float)WNCHL_OBS_BOUND)
 #endif
 
 /* ST rounds a real to the stored format, LD reads a stored value back (both exact). */

@@ -52,6 +52,11 @@ static inline double wnchl_tanh_f64(double x) { return tanh(x); }
 
 static inline float wnchl_identity_f32(float x) { return x; }
 
+/* x clamped to [-b, b] (x finite: non-finite observations were replaced by 0 first). */
+static inline float wnchl_clamp_f32(float x, float b) { return x > b ? b : (x < -b ? -b : x); }
+
+static inline double wnchl_clamp_f64(double x, double b) { return x > b ? b : (x < -b ? -b : x); }
+
 static inline double wnchl_identity_f64(double x) { return x; }
 
 /* Stored-activation formats Q7 (int8) and Q15 (int16), scale S = 2^7 / 2^15:
@@ -62,28 +67,28 @@ static inline int8_t wnchl_q7_f32(float x)
 {
     float q = floorf(x * 128.0f + 0.5f);
     q = q < -128.0f ? -128.0f : (q > 127.0f ? 127.0f : q);
-    return (int8_t)q;
+    return (int8_t)(q == q ? q : 0.0f); /* NaN (never from finite inputs): 0, not UB */
 }
 
 static inline int16_t wnchl_q15_f32(float x)
 {
     float q = floorf(x * 32768.0f + 0.5f);
     q = q < -32768.0f ? -32768.0f : (q > 32767.0f ? 32767.0f : q);
-    return (int16_t)q;
+    return (int16_t)(q == q ? q : 0.0f);
 }
 
 static inline int8_t wnchl_q7_f64(double x)
 {
     double q = floor(x * 128.0 + 0.5);
     q = q < -128.0 ? -128.0 : (q > 127.0 ? 127.0 : q);
-    return (int8_t)q;
+    return (int8_t)(q == q ? q : 0.0);
 }
 
 static inline int16_t wnchl_q15_f64(double x)
 {
     double q = floor(x * 32768.0 + 0.5);
     q = q < -32768.0 ? -32768.0 : (q > 32767.0 ? 32767.0 : q);
-    return (int16_t)q;
+    return (int16_t)(q == q ? q : 0.0);
 }
 
 static inline float wnchl_unq7_f32(int8_t q) { return (float)q * 0.0078125f; }

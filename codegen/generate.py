@@ -80,6 +80,7 @@ class CModel:
     activation_dtype: str = "float"
     arithmetic: str = "float"
     fixed: dict | None = None  # fixed point: integer tables, exponents, widths (cdata)
+    obs_bound: float = 1e4  # identity inputs clamp to ±this (wnchl.models.bounds.OBS_BOUND)
 
 
 @dataclass(frozen=True)
@@ -282,6 +283,7 @@ def _context(m: CModel) -> dict:
     return dict(
         arithmetic=m.arithmetic,
         fxd=fxd,
+        obs_bound=repr(float(m.obs_bound)),
         quant=bool(qbits),
         qbits=qbits,
         act_dtype=m.activation_dtype,

@@ -139,7 +139,7 @@ def test_rules_at_the_bound_are_accepted_and_stay_finite_in_float32() -> None:
 @pytest.mark.parametrize("model,mw", [("nchl", None), ("wnchl", 3)])
 def test_python_and_c_agree_on_nonfinite_observations(model: str, mw, dtype: str) -> None:
     # What `wnchl verify` relies on: the same actions and the same counts, step by step.
-    from wnchl.verify import c_controller
+    from wnchl.export import c_controller
 
     rng = np.random.default_rng(5)
     p = policy(model, mw)
@@ -157,12 +157,9 @@ def test_python_and_c_agree_on_nonfinite_observations(model: str, mw, dtype: str
     assert c.nonfinite_total == py.nonfinite_total == 4
 
 
-@pytest.mark.xfail(
-    strict=True, reason="the C runtime does not clamp identity inputs to ±OBS_BOUND yet"
-)
 @pytest.mark.parametrize("dtype,huge", [("float64", 1e308), ("float32", 3e38)])
 def test_python_and_c_agree_on_huge_identity_inputs(dtype: str, huge: float) -> None:
-    from wnchl.verify import c_controller
+    from wnchl.export import c_controller
 
     rng = np.random.default_rng(6)
     p = policy("wnchl", 3, input_activation="identity")
@@ -175,3 +172,113 @@ def test_python_and_c_agree_on_huge_identity_inputs(dtype: str, huge: float) -> 
     tol = 1e-12 if dtype == "float64" else 1e-5
     for o in obs:
         assert np.max(np.abs(c.step(o) - py.step(o))) <= tol
+
+
+# ---- the C runtime does the same, under AddressSanitizer / UBSan ---------------------
+
+
+def _asan_driver(cm):
+    """The stdin/stdout test driver of an export, built with the sanitizers (or None)."""
+    import subprocess
+
+    from wnchl.cbridge import SANITIZE, STRICT, build
+    from wnchl.codegen.generate import generate, render_driver
+
+    try:
+        build(
+            {"t.c": "int main(void){return 0;}\n"}, ["t.c"], kind="exe", output="t", flags=SANITIZE
+        )
+    except WnchlError:
+        return None
+    files = dict(generate(cm).files)
+    files["driver.c"] = render_driver(cm)
+    exe = build(
+        files, [f"{cm.name}.c", "driver.c"], kind="exe", output="driver", flags=SANITIZE + STRICT
+    )
+
+    def run(obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        real = np.float32 if cm.dtype == "float32" else np.float64
+        with np.errstate(over="ignore"):
+            x = np.ascontiguousarray(obs, dtype=real)
+        t = len(x)
+        res = subprocess.run(
+            [str(exe)], input=np.uint32(t).tobytes() + x.tobytes(), capture_output=True, check=False
+        )
+        assert res.returncode == 0, res.stderr.decode()[-3000:]  # a sanitizer report fails
+        n = t * SIZES[-1] * x.itemsize
+        acts = np.frombuffer(res.stdout[:n], dtype=real).reshape(t, SIZES[-1])
+        return acts, np.frombuffer(res.stdout[n:], dtype=np.int32)
+
+    return run
+
+
+def nasty_stream(rng: np.random.Generator, steps: int, huge: float, tiny: float) -> np.ndarray:
+    """Finite noise with NaN, ±inf, ±huge (1e308 / 3e38), denormals, -0 and zeros."""
+    obs = rng.normal(0, 2, (steps, SIZES[0]))
+    specials = [np.nan, np.inf, -np.inf, huge, -huge, tiny, -tiny, -0.0, 0.0, 5.0, -5.0]
+    for k, v in enumerate(specials):
+        obs[2 + 2 * k, k % SIZES[0]] = v
+    obs[-3] = huge  # a whole observation of huge values
+    obs[-2] = np.nan
+    return obs
+
+
+CONFIGS = [  # (model, mw, dtype, activation dtype, input activation, arithmetic)
+    ("wnchl", 3, "float64", "float", "identity", "float"),
+    ("wnchl", 3, "float32", "int8", "identity", "float"),
+    ("nchl", None, "float32", "int16", "tanh", "float"),
+    ("hl", None, "float64", "int8", "identity", "float"),
+    ("nchl", None, "float64", "float", "identity", "float"),
+    ("wnchl", 2, "float32", "int8", "identity", "fixed"),
+    ("wnchl", 2, "float32", "int16", "tanh", "fixed"),
+    ("nchl", None, "float32", "int8", "identity", "fixed"),
+    ("hl", None, "float32", "int16", "identity", "fixed"),
+]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("model,mw,dtype,adt,phi,arith", CONFIGS)
+def test_c_and_python_agree_on_bad_number_streams_under_sanitizers(
+    model, mw, dtype, adt, phi, arith
+) -> None:
+    from wnchl.export import to_cmodel
+
+    p = policy(model, mw, seed=3, input_activation=phi)
+    name = f"bad_{model}_{dtype[-2:]}_{adt}_{phi[:2]}_{arith}"
+    cm = to_cmodel(p, name=name, dtype=dtype, activation_dtype=adt, arithmetic=arith)
+    run = _asan_driver(cm)
+    if run is None:
+        pytest.skip("the C compiler has no -fsanitize=address,undefined runtime")
+    huge, tiny = (1e308, 5e-324) if dtype == "float64" else (3e38, 1e-45)
+    obs = nasty_stream(np.random.default_rng(4), 40, huge, tiny)
+    acts, codes = run(obs)
+    if arith == "fixed":
+        py = p.controller(arithmetic="fixed", activation_dtype=adt)
+    else:
+        py = p.controller(np.dtype(dtype), activation_dtype=adt)
+    py.reset()
+    want, counts = [], []
+    for o in obs:
+        want.append(py.step(o))
+        counts.append(py.last_nonfinite)
+    want = np.array(want)
+    assert np.all(np.isfinite(acts)) and np.all(np.abs(acts) <= 1)
+    assert codes.tolist() == counts  # the same values are counted as non-finite
+    assert counts[-3] == (SIZES[0] if dtype == "float32" and huge > 3.4e38 else 0)
+    if arith == "fixed":
+        np.testing.assert_array_equal(acts, want)  # the same integers
+    else:
+        tol = 1e-9 if dtype == "float64" else (4 * 2.0**-7 if adt == "int8" else 1e-4)
+        assert np.abs(acts.astype(float) - want).max() <= tol
+
+
+def test_rules_beyond_the_bound_are_refused_by_the_export_too() -> None:
+    from wnchl.export import ExportError, to_cmodel
+
+    p = policy("wnchl", 2)
+    rules = np.array(p.rules)
+    rules[4, 2] *= 1e30
+    bad = type(p)(**{**p.__dict__, "rules": rules})  # a Policy built around make_policy
+    for arith in ("float", "fixed"):
+        with pytest.raises(ExportError, match=r"rule value.*row 4, column B.*refusing to export"):
+            to_cmodel(bad, arithmetic=arith)

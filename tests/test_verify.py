@@ -109,6 +109,7 @@ def test_verify_cli_exit_codes(tmp_path, capsys, monkeypatch):
     out = capsys.readouterr().out
     assert "PASS" in out and "memory report" in out and (tmp_path / "r.json").exists()
     monkeypatch.setitem(ACTION_ABS, "float64", -1.0)  # nothing can pass
+    monkeypatch.setattr(wv, "LOCKSTEP_FLOOR_FACTOR", -1.0)
     assert main(["verify", str(path), "--task", "toy-verify"]) == 1
     assert "FAIL: lockstep" in capsys.readouterr().out
     assert main(["verify", str(path), "--task", "ant-medium"]) == 2
@@ -124,6 +125,7 @@ def test_demo_export_and_verify(tmp_path, capsys, monkeypatch):
     assert (tmp_path / "c" / "policy.c").exists() and (tmp_path / "c" / "policy.h").exists()
     assert out.count("PASS") == 2 and "paper: ≈ 11 kB" in out
     monkeypatch.setitem(ACTION_ABS, "float64", -1.0)  # the demo reports a failed check
+    monkeypatch.setattr(wv, "LOCKSTEP_FLOOR_FACTOR", -1.0)
     assert export_and_verify(path, "toy-verify", tmp_path) is False
 
 

@@ -23,8 +23,8 @@ from wnchl.cbridge import OPT, STRICT, BuildError, CController, build, load_libr
 from wnchl.codegen.generate import CModel, CSources, generate, layout, render_arduino
 from wnchl.errors import WnchlError
 from wnchl.fixedpoint.cdata import cdata
+from wnchl.models.bounds import OBS_BOUND, check_rules
 from wnchl.models.nchl import initial_weights
-from wnchl.nets import COLUMNS
 from wnchl.policyfile import as_path
 from wnchl.vocab import ACTIVATION_DTYPES, ARITHMETICS, DTYPES, FIXED_ACTIVATION_DTYPES, MODELS
 
@@ -137,20 +137,10 @@ def to_cmodel(
             raise ExportError("a wnchl export needs a window length (--mw)")
         policy = policy.with_model(target, mw=mw)
     rules = np.asarray(policy.rules, dtype=np.float64)
-    bad = ~np.isfinite(rules)
-    if bad.any():
-        r, c = np.argwhere(bad)[0]
-        raise ExportError(
-            f"policy has {int(bad.sum())} non-finite rule value(s) (first: row {r}, "
-            f"column {COLUMNS[c]}); refusing to export"
-        )
-    if dtype == "float32":
-        big = np.abs(rules) > np.finfo(np.float32).max
-        if big.any():
-            r, c = np.argwhere(big)[0]
-            raise ExportError(
-                f"rule value {rules[r, c]:g} (row {r}, column {COLUMNS[c]}) overflows float32"
-            )
+    try:  # the Python side's refusal (wnchl.models.bounds), in the same words
+        check_rules(rules)
+    except WnchlError as exc:
+        raise ExportError(f"policy has {exc}; refusing to export") from None
     w0 = None
     if policy.model != "wnchl" and policy.w0 != "zeros":
         w0 = initial_weights(tuple(policy.sizes), policy.w0, policy.seed)
@@ -186,6 +176,7 @@ def to_cmodel(
         activation_dtype=activation_dtype,
         arithmetic=arithmetic,
         fixed=fixed,
+        obs_bound=OBS_BOUND,
     )
 
 
