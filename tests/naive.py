@@ -163,3 +163,102 @@ class DenseWNcHL:
         self.past[self.t % self.mw] = np.concatenate(a)
         self.t += 1
         return a[-1]
+
+
+# ---- fixed point: the definitions of docs/export.md, one integer at a time -----------
+
+
+def _floor_shift(v: int, s: int) -> int:
+    """floor(v / 2^s) (exact for any sign), v * 2^-s for s < 0."""
+    return v // (1 << s) if s >= 0 else v * (1 << -s)
+
+
+def _round_shift(v: int, s: int) -> int:
+    return _floor_shift(v + (1 << (s - 1)), s) if s > 0 else _floor_shift(v, s)
+
+
+def fixed_wnchl_run(sizes, q, mw, a0_stream, fmt):
+    """Actions (ints) of a fixed-point WNcHL over a stream of layer-0 activations (ints).
+
+    ``q``: the quantised rules of :func:`wnchl.fixedpoint.models.neuron_rules` for one
+    controller (dict of int arrays and exponents); ``fmt``: a Format.
+    """
+    b, lg = fmt.bits, (mw - 1).bit_length()
+    wb = fmt.wide_bits - 2
+    off = [0]
+    for n in sizes:
+        off.append(off[-1] + n)
+    n_all = off[-1]
+    eta = [int(v) for v in q["eta"]]
+    ra, rb, rc, rd = ([int(v) for v in q[k]] for k in ("A", "B", "C", "D"))
+    fe, fa, fb, fc, fd = (int(q["f_" + k]) for k in ("eta", "A", "B", "C", "D"))
+    parts = {"A": fa + fe, "1": fe + fb - lg, "C": 2 * fc + fe - lg, "D": 2 * fd + fe - lg}
+    window = [[0] * n_all for _ in range(mw)]
+    head = filled = 0
+    table = [int(v) for v in fmt.tanh_table]
+
+    def tanh_q(z):
+        m = abs(z)
+        if fmt.interp_bits == 0:
+            y = table[min(m, len(table) - 1)]
+        else:
+            i = m >> fmt.interp_bits
+            if i >= len(table) - 1:
+                y = table[-1]
+            else:
+                frac = m & ((1 << fmt.interp_bits) - 1)
+                y = table[i] + _round_shift((table[i + 1] - table[i]) * frac, fmt.interp_bits)
+        return -y if z < 0 else y
+
+    out = []
+    for a0 in a0_stream:
+        act = [0] * n_all
+        act[: sizes[0]] = [int(v) for v in a0]
+        for l in range(1, len(sizes)):
+            sums = {(p, v): 0 for p in ("A", "1", "D") for v in "ts"}
+            sums.update({("C", v, k): 0 for v in "ts" for k in range(mw)})
+            for i in range(off[l - 1], off[l]):
+                x = act[i]
+                xt = _round_shift(eta[i] * x, b)
+                for v, y in (("t", x), ("s", xt)):
+                    sums["1", v] += y
+                    sums["D", v] += rd[i] * y
+                    for k in range(mw):
+                        m = _round_shift(y * window[k][i], b)
+                        sums["A", v] += ra[i] * m
+                        sums["C", v, k] += rc[i] * m
+            phi = fmt.phi_cap
+            for key, val in sums.items():
+                phi = min(phi, parts[key[0]] + wb - abs(val).bit_length())
+            v = {key: _floor_shift(val, parts[key[0]] - phi) for key, val in sums.items()}
+            for j in range(off[l], off[l + 1]):
+                e = eta[j]
+
+                def g(key_s, key_t):
+                    return v[key_s] + _round_shift(e * v[key_t], b)
+
+                ga, g1, gd = (
+                    g(("A", "s"), ("A", "t")),
+                    g(("1", "s"), ("1", "t")),
+                    g(("D", "s"), ("D", "t")),
+                )
+                qs = [window[k][j] for k in range(mw)]
+                qgc = sum(qs[k] * g(("C", "s", k), ("C", "t", k)) for k in range(mw))
+                two_z = (
+                    ga
+                    + rb[j] * _round_shift(sum(qs) * g1, b + lg)
+                    + rc[j] * _round_shift(qgc, b + lg)
+                    + rd[j] * _round_shift(filled * gd, lg)
+                )
+                s = phi + 1 - fmt.zfrac
+                if s >= 0:
+                    z = _round_shift(two_z, s)
+                else:
+                    z = two_z * (1 << -s)
+                z = max(-fmt.zmax, min(fmt.zmax, z))
+                act[j] = tanh_q(z)
+        window[head] = act
+        head = (head + 1) % mw
+        filled = min(filled + 1, mw)
+        out.append(act[-sizes[-1] :])
+    return out

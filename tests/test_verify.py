@@ -152,3 +152,79 @@ def test_closed_loop_verify_on_simulators(task_name, model):
     assert e.fitness_rel_diff <= 1e-6 or e.chaotic
     rep32 = verify(p, episodes=1, dtype="float32", max_steps=60, name=f"sim32_{model}")
     assert rep32.passed, rep32.to_text()
+
+
+def _sabotage(monkeypatch, rel: float = 1e-6, lsb: bool = False):
+    """One rule of the C export off by ``rel`` relative (float) or one LSB (fixed)."""
+    real = wv.to_cmodel
+
+    def sabotaged(policy, **kw):
+        cm = real(policy, **kw)
+        if cm.fixed is not None and lsb:
+            fixed = dict(cm.fixed)
+            tables = [dict(t) for t in fixed["tables"]]
+            c = next(t for t in tables if t["cname"] == "C")
+            c["values"] = c["values"].copy()
+            c["values"][5] += 1 if c["values"][5] < 127 else -1
+            fixed["tables"] = tables
+            return type(cm)(**{**cm.__dict__, "fixed": fixed, "name": cm.name + "_lsb"})
+        rules = cm.rules.copy()
+        i = int(np.argmax(np.abs(rules[:, 3])))  # the largest C: it acts on every step
+        rules[i, 3] *= 1 + rel
+        return type(cm)(**{**cm.__dict__, "rules": rules, "name": cm.name + "_rel"})
+
+    monkeypatch.setattr(wv, "to_cmodel", sabotaged)
+
+
+@pytest.fixture(scope="module")
+def trained_toy(tmp_path_factory):
+    """A policy really trained (ES2, a few generations) on the toy task."""
+    from wnchl.train import make_config, train
+
+    out = tmp_path_factory.mktemp("toy-run") / "run"
+    cfg = make_config(
+        dict(task="toy-verify", model="nchl", es="es2", pop=16, gens=6, seed=1, out=str(out))
+    )
+    train(cfg, progress="off")
+    return wnchl.load_policy(out / "best.policy")
+
+
+def test_verify_passes_on_a_trained_policy_and_fails_on_a_sabotaged_one(trained_toy, monkeypatch):
+    rep = verify(trained_toy, episodes=2, name="trained_ok")
+    assert rep.passed, rep.to_text()
+    assert rep.lockstep_floor is not None and rep.lockstep_tol >= 1e-9
+    _sabotage(monkeypatch, rel=1e-6)
+    bad = verify(trained_toy, episodes=2, name="trained_bad")
+    assert not bad.passed and "lockstep" in bad.failures[0], bad.to_text()
+    assert bad.lockstep_max_abs > 10 * bad.lockstep_tol  # far out, not marginal
+
+
+def test_fixed_verify_is_exact_and_catches_one_lsb(trained_toy, monkeypatch):
+    rep = verify(trained_toy, episodes=2, arithmetic="fixed", name="trained_fx")
+    assert rep.passed and rep.closed_loop_verdict == "exact", rep.to_text()
+    assert rep.lockstep_max_abs == 0 and rep.lockstep_tol == 0
+    _sabotage(monkeypatch, lsb=True)
+    bad = verify(trained_toy, episodes=2, arithmetic="fixed", name="trained_fx_bad")
+    assert not bad.passed and "bit-identical" in bad.failures[0], bad.to_text()
+
+
+def test_chaotic_closed_loop_is_judged_by_tost(monkeypatch):
+    from wnchl.checks.verify import _judge_closed_loop
+
+    class E:
+        def __init__(self, seed, f_c, f_py):
+            self.seed, self.fitness_c, self.fitness_python = seed, f_c, f_py
+            self.steps_c = self.steps_python = 60
+            self.fitness_rel_diff = wv.rel_diff(f_c, f_py)
+            self.chaotic = True
+
+    rng = np.random.default_rng(0)
+    same = [E(s, *rng.normal(10, 3, 2)) for s in range(40)]
+    fails, notes = [], []
+    assert _judge_closed_loop(same, 1e-6, False, fails, notes)[0] == "equivalent" and not fails
+    shifted = [E(s, rng.normal(25, 3), rng.normal(10, 3)) for s in range(40)]
+    assert _judge_closed_loop(shifted, 1e-6, False, fails, notes)[0] == "failed"
+    assert "not shown equivalent" in fails[0]
+    few = [E(s, *rng.normal(10, 3, 2)) for s in range(3)]
+    fails = []
+    assert _judge_closed_loop(few, 1e-6, False, fails, notes)[0] == "inconclusive" and not fails
