@@ -234,7 +234,7 @@ def fixed_wnchl_run(sizes, q, mw, a0_stream, fmt):
             for j in range(off[l], off[l + 1]):
                 e = eta[j]
 
-                def g(key_s, key_t):
+                def g(key_s, key_t, e=e, v=v):
                     return v[key_s] + _round_shift(e * v[key_t], b)
 
                 ga, g1, gd = (

@@ -181,8 +181,9 @@ def _asan_driver(cm):
     """The stdin/stdout test driver of an export, built with the sanitizers (or None)."""
     import subprocess
 
-    from wnchl.cbridge import SANITIZE, STRICT, build
     from wnchl.codegen.generate import generate, render_driver
+
+    from wnchl.cbridge import SANITIZE, STRICT, build
 
     try:
         build(

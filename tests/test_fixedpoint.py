@@ -13,10 +13,10 @@ import os
 import re
 from fractions import Fraction
 
+import naive
 import numpy as np
 import pytest
 
-import naive
 import wnchl
 from wnchl.errors import WnchlError
 from wnchl.export import ExportError, c_controller, to_cmodel

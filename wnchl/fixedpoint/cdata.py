@@ -66,18 +66,40 @@ def cdata(
         eta = q["eta"][0]
         eta_uniform = bool(np.all(eta == eta[0]))
         eta_const = int(eta[0])
-        if not eta_uniform:
-            add("eta", eta, act, None, f"η per neuron, Q{defines['F_ETA']}")
-        add("A", q["A"][0][: n - nl], act, "A", f"A per pre-synaptic neuron, Q{defines['F_A']}")
-        add(
-            "B",
-            q["B"][0][n0:],
-            act,
-            "B",
-            f"B per post-synaptic neuron (index g - N_IN), Q{defines['F_B']}",
-        )
-        add("C", q["C"][0], act, "C", f"C per neuron, Q{defines['F_C']}")
-        add("D", q["D"][0], act, "D", f"D per neuron, Q{defines['F_D']}")
+        if model == "wnchl" and fmt.bits == 7:
+            # Q7 WNcHL: one 4-byte record per neuron and role, in the order the passes read
+            # them (one flash stream per loop; a single 4-byte read on AVR)
+            e, a_, b_, c_, d_ = (q[k][0] for k in ("eta", "A", "B", "C", "D"))
+            f = defines
+            add(
+                "pre",
+                np.stack([e, a_, c_, d_], axis=1)[: n - nl],
+                act,
+                "PRE_REC",
+                f"pre-synaptic records {{η, A, C, D}} (Q{f['F_ETA']}, Q{f['F_A']}, "
+                f"Q{f['F_C']}, Q{f['F_D']}), neurons 0 .. N - n_L - 1",
+            )
+            add(
+                "post",
+                np.stack([e, b_, c_, d_], axis=1)[n0:],
+                act,
+                "POST_REC",
+                f"post-synaptic records {{η, B, C, D}} (Q{f['F_ETA']}, Q{f['F_B']}, "
+                f"Q{f['F_C']}, Q{f['F_D']}), neurons n_0 .. N - 1 (index g - N_IN)",
+            )
+        else:
+            if not eta_uniform:
+                add("eta", eta, act, None, f"η per neuron, Q{defines['F_ETA']}")
+            add("A", q["A"][0][: n - nl], act, "A", f"A per pre-synaptic neuron, Q{defines['F_A']}")
+            add(
+                "B",
+                q["B"][0][n0:],
+                act,
+                "B",
+                f"B per post-synaptic neuron (index g - N_IN), Q{defines['F_B']}",
+            )
+            add("C", q["C"][0], act, "C", f"C per neuron, Q{defines['F_C']}")
+            add("D", q["D"][0], act, "D", f"D per neuron, Q{defines['F_D']}")
     if w0 is not None:
         add(
             "w0",

@@ -193,25 +193,25 @@ def observations(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Layer 0 from float observations: (activations int64, non-finite count per row).
 
-    The C step does the same float32 operations: a non-finite value is used as 0 (and
-    counted); |v| is clamped (to OBS_CLAMP for tanh, 1 for identity), scaled by a power
-    of two (exact), rounded half away from zero (v·2^k + 0.5 truncated), and mapped by
-    the tanh table (tanh) or clipped to ±(2^B - 1) (identity).
+    Each value is taken as float32 (as the C step receives it); a non-finite one is used
+    as 0 and counted; |v| is clamped (to OBS_CLAMP for tanh, 1 for identity) and rounded
+    *exactly*, q = floor(|v|·2^k + 1/2) (k = F_z or B), then mapped by the tanh table
+    (tanh) or clipped to ±(2^B - 1) (identity), with v's sign. The C step computes the
+    same q from the bits of the float (no floating point); here float64 holds it exactly.
     """
     with np.errstate(over="ignore", invalid="ignore"):
         v = np.asarray(obs).astype(np.float32)
     finite = np.isfinite(v)
     bad = np.count_nonzero(~finite, axis=-1)
     v = np.where(finite, v, np.float32(0.0))
-    a = np.abs(v)
+    a = np.abs(v).astype(np.float64)
     if input_activation == "tanh":
-        a = np.minimum(a, np.float32(OBS_CLAMP))
-        z = (a * np.float32(2.0**fmt.zfrac) + np.float32(0.5)).astype(np.int64)
+        z = np.floor(np.minimum(a, OBS_CLAMP) * 2.0**fmt.zfrac + 0.5).astype(np.int64)
         out = tanh_unsigned(z, fmt)
     else:
-        a = np.minimum(a, np.float32(1.0))
-        out = np.minimum((a * np.float32(fmt.scale) + np.float32(0.5)).astype(np.int64), fmt.amax)
-    return np.where(v < 0, -out, out), bad
+        q = np.floor(np.minimum(a, 1.0) * fmt.scale + 0.5).astype(np.int64)
+        out = np.minimum(q, fmt.amax)
+    return np.where(np.signbit(v), -out, out), bad
 
 
 def tanh_unsigned(z: np.ndarray, fmt: Format) -> np.ndarray:
