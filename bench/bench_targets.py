@@ -5,7 +5,15 @@ Every run replays a recorded observation sequence from a real simulator episode
 (pybullet Ant / pymunk VSR, driven by the same policy in Python), embedded as a
 constant table in the firmware. The ATmega328P's 32 kB hold fewer steps than the
 other chips (and simavr simulates ~10 M cycles/s), so its replays are short (STEPS_AVR).
-Rules are random (U(-1, 1), seed 0): memory and cost do not depend on their values.
+Rules are random (U(-1, 1), seed 0): memory and cost do not depend on their values
+(fixed point: the block shifts do, by a few cycles per neuron).
+
+An activations value ``fixed-int8`` / ``fixed-int16`` is the integer fixed-point export
+(``--arithmetic fixed``); ``int8`` / ``int16`` / ``float`` are float arithmetic with those
+stored activations. The issue 13 targets are rows with a target column: Ant high WNcHL
+M_w = 2 on the 328P in fixed point within the Ant's control period (264 000 cycles) and
+RAM incl. stack <= 1 764 B, VSR biped high within 16.7 ms, and the Cortex-M0+ instruction
+count of the fixed-point build >= 5x below its soft-float build (both in the same run).
 
 ``python -m bench targets`` prints the rows; ``python -m bench.bench_targets`` prints the
 README / docs/targets.md tables (``--runs``: only the cost per step, ``--json``: raw data).
@@ -29,6 +37,8 @@ SECTION = "targets"
 STEPS_ARM = 200
 STEPS_AVR = 20  # ant-high: 20 x ~4 M cycles; ant-medium / VSR get the same for symmetry
 TASKS = {"ant-high": "ant", "ant-medium": "ant", "vsr-biped-high": "vsr"}
+RAM_328P_FIXED = 1764  # issue 13: no more than the float-arithmetic int8 export needed
+M0_RATIO = 5.0  # issue 13: fixed point >= 5x fewer instructions than soft float on M0+
 
 
 def _policy(model: str, task: str, mw: int | None = 2):
@@ -42,16 +52,22 @@ def _policy(model: str, task: str, mw: int | None = 2):
     )
 
 
+def _arith(adt: str) -> tuple[str, str]:
+    """("fixed-int8" | "int8" | ...) -> (arithmetic, stored activations)."""
+    return ("fixed", adt.removeprefix("fixed-")) if adt.startswith("fixed-") else ("float", adt)
+
+
 def size_row(model: str, task: str, target: str, adt: str) -> dict:
     """Sizes of one export on one target, or how far it misses."""
     p = _policy(model, task)
-    cm = to_cmodel(p, name=f"b_{model}", activation_dtype=adt)
+    arith, act = _arith(adt)
+    cm = to_cmodel(p, name=f"b_{model}", activation_dtype=act, arithmetic=arith)
     out = dict(model=model, task=task, target=target, adt=adt)
     try:
         ts = T.measure(cm, target)
     except T.TargetError as exc:  # too big even to compile (AVR's 16-bit sizes)
         lay = layout(cm)
-        state = lay.state_bytes(4, {"int8": 1, "int16": 2}.get(adt), packed=True)
+        state = lay.state_bytes(4, {"int8": 1, "int16": 2}.get(act), packed=True)
         out.update(
             flash=None, ram=state, fits=False, over_ram=state - T.TARGETS[target].ram, note=str(exc)
         )
@@ -74,13 +90,15 @@ def size_row(model: str, task: str, target: str, adt: str) -> dict:
 
 def run_row(model: str, task: str, target: str, adt: str, steps: int) -> dict:
     p = _policy(model, task)
-    obs = record_observations(p, task, steps=steps, seed=0, activation_dtype=adt)
+    arith, act = _arith(adt)
+    obs = record_observations(p, task, steps=steps, seed=0, activation_dtype=act)
     chk = verify_on_target(
         p,
         target,
         observations=obs,
         name=f"r_{model}",
-        activation_dtype=adt,
+        activation_dtype=act,
+        arithmetic=arith,
         rec_source=f"{task} seed 0",
     )
     tg = T.TARGETS[target]
@@ -142,6 +160,7 @@ def collect(policy_path: str | None = None) -> dict:
             ("cortex-m4", "float"),
             ("cortex-m0plus", "float"),
             ("atmega328p", "int8"),
+            ("atmega328p", "fixed-int8"),
             ("atmega328p", "float"),
             ("atmega2560", "int8"),
         ):
@@ -154,6 +173,10 @@ def collect(policy_path: str | None = None) -> dict:
 RUNS = [
     ("wnchl", "ant-high", "cortex-m4", "float", STEPS_ARM),
     ("wnchl", "ant-high", "cortex-m0plus", "float", STEPS_ARM),
+    ("wnchl", "ant-high", "cortex-m0plus", "fixed-int8", STEPS_ARM),
+    ("wnchl", "ant-high", "cortex-m4", "fixed-int8", STEPS_ARM),
+    ("wnchl", "ant-high", "atmega328p", "fixed-int8", STEPS_AVR),
+    ("wnchl", "vsr-biped-high", "atmega328p", "fixed-int8", STEPS_AVR),
     ("wnchl", "ant-high", "atmega328p", "int8", STEPS_AVR),
     ("wnchl", "ant-medium", "atmega328p", "int8", STEPS_AVR),
     ("wnchl", "vsr-biped-high", "atmega328p", "int8", STEPS_AVR),
@@ -174,13 +197,15 @@ def run() -> list[Row]:
     rows = []
     for s in data["sizes"]:
         if s["model"] == "wnchl" and s["task"] == "ant-high":
+            fixed_328 = s["target"] == "atmega328p" and s["adt"] == "fixed-int8"
             rows.append(
                 Row(
                     SECTION,
                     f"ant-high WNcHL M_w=2 {s['target']} {s['adt']}: RAM incl. stack",
                     s["ram"],
                     "B",
-                    ok=bool(s["fits"]),
+                    f"<= {RAM_328P_FIXED} B" if fixed_328 else "",
+                    bool(s["fits"]) and (s["ram"] <= RAM_328P_FIXED or not fixed_328),
                 )
             )
             if s["target"] == "cortex-m4":
@@ -215,7 +240,30 @@ def run() -> list[Row]:
                     r["rate_ok"],
                 )
             )
+    rows += _m0_ratio(data["runs"])
     return rows
+
+
+def _m0_ratio(runs: list[dict]) -> list[Row]:
+    """Cortex-M0+ soft-float instructions / fixed-point instructions, Ant high WNcHL."""
+    cost = {
+        r["adt"]: r["cost"]
+        for r in runs
+        if (r["model"], r["task"], r["target"]) == ("wnchl", "ant-high", "cortex-m0plus")
+    }
+    if "float" not in cost or "fixed-int8" not in cost:
+        return []
+    ratio = cost["float"] / cost["fixed-int8"]
+    return [
+        Row(
+            SECTION,
+            "ant-high wnchl cortex-m0plus: soft-float / fixed-int8 instructions",
+            ratio,
+            "x",
+            f">= {M0_RATIO}",
+            ratio >= M0_RATIO,
+        )
+    ]
 
 
 def _fmt(v, unit=" B"):

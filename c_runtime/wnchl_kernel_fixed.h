@@ -518,8 +518,8 @@ static __attribute__((unused)) void wnchl_pass_slot(
  * model and the C versions are checked against this code on simavr (tests). */
 /* Each routine is file-scope assembly behind a C prototype (a naked C function has no
  * -fstack-usage figure, which -Werror refuses). Its symbol stays local to this object
- * (no .global), so two controllers can share a firmware; its frame (<= 22 B: 18 saved
- * registers, the return address, Z once) is inside the target's libcall_stack margin. */
+ * (no .global), so two controllers can share a firmware; its frame (<= 20 B: 18 saved
+ * registers and the return address) is inside the target's libcall_stack margin. */
 #define WNCHL_ASM_BEGIN(f)                                                                \
     ".pushsection .text." #f ",\"ax\",@progbits\n\t.type " #f ", @function\n" #f ":\n\t"
 #define WNCHL_ASM_END(f) ".size " #f ", .-" #f "\n\t.popsection\n\t"
@@ -643,7 +643,7 @@ __asm__(WNCHL_ASM_BEGIN(wnchl_avr_pass_slot)
 /* The post-synaptic pass for M_w = 2 in AVR assembly: per neuron, wnchl_post7 and then
  * a = tanh(clamp(rnd(2z, s), ±ZMAX)) for a block shift s >= 1 (the usual case; s <= 0
  * takes the C path), stored into act. The same integers as the C code (simavr tests),
- * in ~420 cycles per neuron instead of ~1000. Arguments (avr-gcc convention): o r24:25,
+ * in ~400 cycles per neuron instead of ~1000. Arguments (avr-gcc convention): o r24:25,
  * qcol = &window[0][first post neuron] r22:23, rec r20:21, n r18:19, K r16, s r14.
  * Operand offsets in wnchl_operands_t (int16, unpadded): at 0, as 2, t1 4, s1 6, dt 8,
  * ds 10, ct 12 14, cs 16 18. X walks window[0][h] -> window[1][h] -> act[h]. */
@@ -657,14 +657,23 @@ __asm__(WNCHL_ASM_BEGIN(wnchl_avr_pass_slot)
     "add r14, r25\n\tadc r15, r24\n\t"
 /* 16-bit acc += r1:r0 (the sum provably fits 16 bits) */
 #define WNCHL_ASM_MAC16(a0, a1) "add " a0 ", r0\n\tadc " a1 ", r1\n\t"
-/* one window slot: g_C = cs + rnd(η·ct, 7); q = *X, X += N; x1 y1 xc yc += q·(g1, g_C) */
-#define WNCHL_ASM_SLOT(ct, cs)                                                            \
+/* one window slot: g_C = cs + rnd(η·ct, 7); q = *X, X += N */
+#define WNCHL_ASM_SLOT_G(ct, cs)                                                          \
     "ldd r23, Y+" #ct "+1\n\tldd r22, Y+" #ct "\n\t" WNCHL_ASM_R7W                        \
     "ldd r24, Y+" #cs "\n\tldd r25, Y+" #cs "+1\n\tadd r24, r14\n\tadc r25, r15\n\t"     \
     "movw r22, r24\n\t"                                                                   \
     "ld r17, X\n\t"                                                                       \
     "subi r26, lo8(-(" WNCHL_STR(WNCHL_N_RAW) "))\n\t"                                    \
-    "sbci r27, hi8(-(" WNCHL_STR(WNCHL_N_RAW) "))\n\t"                                    \
+    "sbci r27, hi8(-(" WNCHL_STR(WNCHL_N_RAW) "))\n\t"
+/* slot 0 sets x1 y1 xc yc = q·(g1, g_C) (no clearing first); later slots add to them */
+#define WNCHL_ASM_SLOT0(ct, cs)                                                           \
+    WNCHL_ASM_SLOT_G(ct, cs)                                                              \
+    "muls r17, r19\n\tmovw r2, r0\n\t"                                                    \
+    "mulsu r17, r18\n\tmovw r4, r0\n\tclr r6\n\tsbrc r1, 7\n\tdec r6\n\t"                \
+    "muls r17, r23\n\tmov r7, r0\n\tmov r8, r1\n\t"                                       \
+    "mulsu r17, r22\n\tmov r9, r0\n\tmov r10, r1\n\tclr r11\n\tsbrc r1, 7\n\tdec r11\n\t"
+#define WNCHL_ASM_SLOT(ct, cs)                                                            \
+    WNCHL_ASM_SLOT_G(ct, cs)                                                              \
     "muls r17, r19\n\t" WNCHL_ASM_MAC16("r2", "r3")                                      \
     "mulsu r17, r18\n\t" WNCHL_ASM_MAC("r4", "r5", "r6")                                 \
     "muls r17, r23\n\t" WNCHL_ASM_MAC16("r7", "r8")                                      \
@@ -692,12 +701,10 @@ __asm__(WNCHL_ASM_BEGIN(wnchl_avr_post_layer)
         "rjmp 99f\n\t"
         "1:\n\t"
         "lpm r16, Z+\n\t"    /* η; Z -> b */
-        "clr r2\n\tclr r3\n\tclr r4\n\tclr r5\n\tclr r6\n\tclr r7\n\t"
-        "clr r8\n\tclr r9\n\tclr r10\n\tclr r11\n\t"
         /* g1 = s1 + rnd(η·t1, 7) -> r19:r18 */
         "ldd r23, Y+5\n\tldd r22, Y+4\n\t" WNCHL_ASM_R7W
         "ldd r24, Y+6\n\tldd r25, Y+7\n\tadd r14, r24\n\tadc r15, r25\n\tmovw r18, r14\n\t"
-        WNCHL_ASM_SLOT(12, 16)
+        WNCHL_ASM_SLOT0(12, 16)
         WNCHL_ASM_SLOT(14, 18)
         /* u1 = x1 + ((y1 + 128) >> 8) -> r3:r2;  uc = xc + ((yc + 128) >> 8) -> r8:r7 */
         "ldi r24, 0x80\n\tclr r25\n\t"
@@ -762,11 +769,11 @@ __asm__(WNCHL_ASM_BEGIN(wnchl_avr_post_layer)
         "ldi r24, lo8(" WNCHL_STR(WNCHL_TANH_LAST) ")\n\tmov r2, r24\n\t"
         "ldi r24, hi8(" WNCHL_STR(WNCHL_TANH_LAST) ")\n\tmov r3, r24\n\t"
         "8:\n\t"
-        "push r30\n\tpush r31\n\t"
+        "movw r10, r30\n\t" /* Z aside (r10:r11 are free here) */
         "ldi r30, lo8(" WNCHL_STR(WNCHL_TANH_T) ")\n\tldi r31, hi8(" WNCHL_STR(WNCHL_TANH_T) ")\n\t"
         "add r30, r2\n\tadc r31, r3\n\t"
         "lpm r24, Z\n\t"
-        "pop r31\n\tpop r30\n\t"
+        "movw r30, r10\n\t"
         "brtc 9f\n\t"
         "neg r24\n\t"
         "9:\n\t"
