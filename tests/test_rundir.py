@@ -18,10 +18,11 @@ from test_es_toytask import register_toy
 
 import wnchl
 from wnchl import rundir
+from wnchl.checkpoint import read_checkpoint
 from wnchl.cli import main
 from wnchl.errors import ConfigError, RunDirError
 from wnchl.rundir import CRASH_ENV, CRASH_EXIT, RunDir, status
-from wnchl.train import load_checkpoint, make_config, read_log, resume, train
+from wnchl.train import make_config, read_log, resume, train
 
 register_toy()
 TESTS = str(Path(__file__).parent)
@@ -78,7 +79,7 @@ def _recover(run: Path, cfg) -> None:
 
 def _assert_same_run(run: Path, ref: Path) -> None:
     assert _strip(read_log(run)) == _strip(read_log(ref))
-    assert load_checkpoint(run)["state"].generation == load_checkpoint(ref)["state"].generation
+    assert read_checkpoint(run).state.generation == read_checkpoint(ref).state.generation
     a = wnchl.load_policy(run / "best.policy")
     b = wnchl.load_policy(ref / "best.policy")
     assert np.array_equal(a.rules, b.rules) and a.meta == b.meta
@@ -116,7 +117,7 @@ def test_a_kill_at_every_write_of_a_resume_leaves_it_resumable(tmp_path: Path):
         assert _in_child(lambda b=base: train(_cfg(b, gens=5), progress="off"), k) == CRASH_EXIT
         if (base / "log.jsonl").exists() and len(read_log(base)) == 2:
             break
-    assert load_checkpoint(base)["state"].generation == 0 and (base / "best.policy").exists()
+    assert read_checkpoint(base).state.generation == 0 and (base / "best.policy").exists()
     points = 0
     for k in range(1, 100):
         run = tmp_path / f"r{k}"
@@ -177,7 +178,7 @@ def test_the_log_is_on_disk_before_each_checkpoint(tmp_path: Path, monkeypatch):
         real_fsync(fd)
 
     def write(path, data):
-        if Path(path).name == "checkpoint.pkl":
+        if Path(path).name == "checkpoint.npz":
             events.append(("checkpoint", log_size()))
         return real_write(path, data)
 

@@ -17,10 +17,11 @@ import pytest
 from test_es_toytask import register_toy
 
 import wnchl
+from wnchl.checkpoint import read_checkpoint
 from wnchl.cli import main
 from wnchl.errors import ConfigError, WnchlError
+from wnchl.es import STRATEGIES
 from wnchl.train import (
-    load_checkpoint,
     load_config_file,
     make_config,
     read_log,
@@ -68,7 +69,7 @@ def test_run_dir_holds_config_log_best_policy_and_checkpoint(tmp_path: Path) -> 
     assert res.best_fitness == best == log[-1]["best_so_far"]
     pol = wnchl.load_policy(run / "best.policy")
     assert pol.model == "nchl" and pol.task == "toy-target" and pol.meta["fitness"] == best
-    assert load_checkpoint(run)["state"].generation == 4
+    assert read_checkpoint(run).state.generation == 4
     # The resolved config is itself a valid config for a new run.
     assert make_config({**load_config_file(run / "config.toml"), "out": str(tmp_path / "b")})
 
@@ -86,9 +87,11 @@ def test_training_raises_the_best_fitness(tmp_path: Path) -> None:
     )
 
 
-@pytest.mark.parametrize("es", ["es1", "es2", "cmaes", "sep-cmaes"])
+@pytest.mark.parametrize("es", [*STRATEGIES, "es1-reeval"])
 def test_interrupted_and_resumed_equals_uninterrupted(tmp_path: Path, es: str) -> None:
     kw = dict(es=es, pop=10, gens=6)
+    if es == "es1-reeval":
+        kw.update(es="es1", elite_reeval=True)
     train(_cfg(tmp_path / "full", **kw), progress="off")
 
     def stop(rec: dict) -> None:
@@ -104,6 +107,63 @@ def test_interrupted_and_resumed_equals_uninterrupted(tmp_path: Path, es: str) -
     a = wnchl.load_policy(tmp_path / "full" / "best.policy")
     b = wnchl.load_policy(tmp_path / "part" / "best.policy")
     assert np.array_equal(a.rules, b.rules)
+
+
+@pytest.mark.parametrize("es,pop,episodes", [("es1", 8, 1), ("es2", 6, 2), ("pgpe", 4, 3)])
+def test_max_evals_is_a_budget_in_episodes(
+    tmp_path: Path, es: str, pop: int, episodes: int
+) -> None:
+    budget = 50
+    res = train(
+        _cfg(tmp_path / "r", es=es, pop=pop, gens=None, max_evals=budget, episodes=episodes),
+        progress="off",
+    )
+    log = read_log(tmp_path / "r")
+    evals = [r["evaluations"] for r in log]
+    # Every genome costs `episodes` evaluations (ES1 re-asks m - 1 after generation 0).
+    sizes = [pop] + [pop - 1 if es == "es1" else pop] * (len(log) - 1)
+    assert evals == list(np.cumsum(sizes) * episodes)
+    next_size = (pop - 1 if es == "es1" else pop) * episodes
+    assert evals[-1] <= budget < evals[-1] + next_size  # stopped before exceeding it
+    assert res.generations == len(log) == read_checkpoint(tmp_path / "r").state.generation
+    assert log[-1]["env_steps"] == evals[-1] * 8  # toy episodes are 8 steps
+    assert all(b["wall_time"] >= a["wall_time"] for a, b in zip(log, log[1:], strict=False))
+    cfg = json.loads((tmp_path / "r" / "config.json").read_text())
+    assert cfg["max_evals"] == budget and cfg["gens"] is None
+
+
+def test_a_budget_extended_on_resume_equals_the_larger_budget(tmp_path: Path) -> None:
+    train(_cfg(tmp_path / "full", es="pgpe", pop=6, gens=None, max_evals=60), progress="off")
+    train(_cfg(tmp_path / "part", es="pgpe", pop=6, gens=None, max_evals=25), progress="off")
+    assert read_log(tmp_path / "part")[-1]["evaluations"] == 24
+    resume(tmp_path / "part", overrides={"max_evals": 60}, progress="off")
+    assert _strip(read_log(tmp_path / "part")) == _strip(read_log(tmp_path / "full"))
+    # Both limits: whichever comes first.
+    train(_cfg(tmp_path / "both", es="pgpe", pop=6, gens=3, max_evals=60), progress="off")
+    assert len(read_log(tmp_path / "both")) == 3
+
+
+def test_new_strategies_take_their_flags_and_record_resolved_defaults(tmp_path: Path) -> None:
+    run = tmp_path / "pgpe"
+    flags = ["--task", "toy-target", "--plugin", "test_es_toytask", "--progress", "off"]
+    assert main(["train", *flags, "--es", "pgpe", "--pop", "6", "--gens", "2",
+                 "--max-speed", "0.2", "--out", str(run)]) == 0  # fmt: skip
+    cfg = json.loads((run / "config.json").read_text())
+    dim = wnchl.genome_size("nchl", (3, 4, 2), False)
+    assert cfg["max_speed"] == 0.2 and cfg["lr"] == 0.1 and cfg["momentum"] == 0.9
+    assert np.isclose(cfg["sigma"], 15 * 0.2 / np.sqrt(dim)) and cfg["init_std"] == 1.0
+    run = tmp_path / "oes"
+    assert main(["train", *flags, "--es", "openai-es", "--pop", "4", "--gens", "1",
+                 "--weight-decay", "0", "--beta2", "0.99", "--out", str(run)]) == 0  # fmt: skip
+    cfg = json.loads((run / "config.json").read_text())
+    assert (cfg["weight_decay"], cfg["beta1"], cfg["beta2"], cfg["lr"]) == (0.0, 0.9, 0.99, 0.01)
+    run = tmp_path / "es1"
+    assert main(["train", *flags, "--pop", "4", "--gens", "2", "--elite-reeval",
+                 "--out", str(run)]) == 0  # fmt: skip
+    assert json.loads((run / "config.json").read_text())["elite_reeval"] is True
+    assert [r["evaluations"] for r in read_log(run)] == [4, 8]  # the elite is evaluated again
+    with pytest.raises(ConfigError, match="strategy es2 does not take max_speed"):
+        train(_cfg(tmp_path / "bad", es="es2", max_speed=0.1), progress="off")
 
 
 def test_resume_can_extend_a_finished_run(tmp_path: Path) -> None:
@@ -124,6 +184,15 @@ def test_resume_refuses_result_changing_overrides(tmp_path: Path) -> None:
         resume(tmp_path / "nothing")
 
 
+def test_resuming_an_old_pickle_run_is_refused_in_one_line(tmp_path: Path, capsys) -> None:
+    run = tmp_path / "old"
+    train(_cfg(run, gens=1), progress="off")
+    (run / "checkpoint.npz").rename(run / "checkpoint.pkl")  # what an older wnchl left
+    assert main(["train", "--resume", str(run), "--progress", "off"]) == 2
+    err = capsys.readouterr().err
+    assert "pickle checkpoint of an older wnchl" in err and err.count("\n") == 1
+
+
 def test_resume_drops_log_lines_written_after_the_checkpoint(tmp_path: Path) -> None:
     # A crash (not Ctrl-C: no final checkpoint) after logging generation 2, with the last
     # checkpoint at generation 2 (gens 0-1 done), and a torn line from the kill.
@@ -138,7 +207,7 @@ def test_resume_drops_log_lines_written_after_the_checkpoint(tmp_path: Path) -> 
     run = tmp_path / "r"
     with open(run / "log.jsonl", "a") as fh:
         fh.write('{"gen": 3, "torn')
-    assert len(read_log(run)) == 3 and load_checkpoint(run)["state"].generation == 2
+    assert len(read_log(run)) == 3 and read_checkpoint(run).state.generation == 2
     resume(run, progress="off")
     assert _strip(read_log(run)) == _strip(read_log(tmp_path / "full"))
 

@@ -28,6 +28,7 @@ COMMANDS = [
     "verify",
     "render",
     "experiment",
+    "zoo",
 ]
 
 

@@ -5,7 +5,8 @@ A run directory holds::
     run.lock        flock-ed for the run's lifetime; holds the holder's PID
     config.json     the resolved configuration (every default filled in)
     config.toml     the same, in TOML
-    checkpoint.pkl  the strategy state + bookkeeping of the last committed generation
+    checkpoint.npz  the strategy state + bookkeeping of the last committed generation
+                    (npz + JSON, :mod:`wnchl.checkpoint`; an old checkpoint.pkl is refused)
     log.jsonl       one JSON object per generation
     best.policy     the best genome so far, as a policy file
 
@@ -38,6 +39,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import IO, Any
 
+from wnchl.checkpoint import CHECKPOINT, OLD_PICKLE
 from wnchl.errors import RunDirError, WnchlError
 from wnchl.fileio import atomic_write
 
@@ -46,8 +48,7 @@ CONFIG_JSON = "config.json"
 CONFIG_TOML = "config.toml"
 LOG = "log.jsonl"
 BEST = "best.policy"
-CHECKPOINT = "checkpoint.pkl"
-CHECKPOINTS = (CHECKPOINT,)  # every name a checkpoint may have (one per format)
+CHECKPOINTS = (CHECKPOINT, OLD_PICKLE)  # every name a checkpoint may have (one per format)
 RUN_FILES = frozenset((LOCK, CONFIG_JSON, CONFIG_TOML, LOG, BEST, *CHECKPOINTS))
 _UNSTARTED_FILES = frozenset((LOCK, CONFIG_JSON, CONFIG_TOML))
 _TEMP = re.compile(r"\.(?P<name>.+)\.[^.]+\.tmp\Z")  # atomic_write's temp files
@@ -267,7 +268,8 @@ class RunDir:
     # reads
 
     def has_checkpoint(self) -> bool:
-        return (self.path / CHECKPOINT).exists()
+        """A checkpoint of any format (reading an old pickle one gives a clear refusal)."""
+        return any((self.path / name).exists() for name in CHECKPOINTS)
 
     def saved_config(self) -> dict[str, Any] | None:
         """config.json of the run (None when missing)."""

@@ -1,7 +1,9 @@
 """``wnchl train``: evolve a policy on a task (or ``--resume`` a run).
 
 Every flag has a config key of the same name (dashes -> underscores); precedence is
-defaults < ``--config run.toml`` < flags. The run directory keeps the resolved config.
+defaults < ``--recipe NAME`` < ``--config run.toml`` < flags. A recipe is a config shipped
+with the package (``--recipe list`` shows them). The run directory keeps the resolved
+config.
 """
 
 from __future__ import annotations
@@ -23,16 +25,38 @@ _FLAGS: list[tuple[str, Any, str]] = [
     ("--model", str, f"controller model: {', '.join(MODELS)} (default nchl)"),
     ("--mw", int, "WNcHL window length M_w"),
     ("--es", str, f"strategy: {', '.join(STRATEGIES)} (default es1)"),
-    ("--pop", int, "population size (es1 40, es2 500, cmaes 4+3 ln D)"),
-    ("--gens", int, "generations (default 500)"),
-    ("--sigma", float, "mutation / noise std (es1 0.35, es2 0.1, cmaes 0.35)"),
-    ("--lr", float, "es2 learning rate (0.2)"),
+    ("--pop", int, "population size (es1 40, es2 500, pgpe / openai-es 100, cmaes 4+3 ln D)"),
+    ("--gens", int, "generations (default 500; no limit under --max-evals)"),
+    (
+        "--max-evals",
+        int,
+        "budget in evaluations (one episode each; K per genome with --episodes K): "
+        "the run stops before a generation that would exceed it",
+    ),
+    (
+        "--sigma",
+        float,
+        "mutation / noise std (es1 0.35, es2 / openai-es 0.1, cmaes 0.35, pgpe 15·max_speed/√D)",
+    ),
+    ("--lr", float, "learning rate (es2 0.2, openai-es Adam 0.01, pgpe ClipUp max_speed/2)"),
     ("--lr-decay", float, "es2 lr decay per generation (0.995)"),
-    ("--sigma-decay", float, "es2 σ decay per generation (0.999)"),
+    ("--sigma-decay", float, "es2 σ decay per generation (0.999; openai-es 1 = none)"),
     ("--lr-min", float, "es2: lr decays while above this (0.001)"),
-    ("--sigma-min", float, "es2: σ decays while above this (0.01)"),
+    ("--sigma-min", float, "es2 / openai-es: σ decays while above this (0.01 / 0)"),
     ("--parents", int, "es1: how many of the best are averaged (pop // 4)"),
     ("--init-range", float, "es1/random: generation 0 is U(-r, r) (1.0); cmaes start mean"),
+    (
+        "--init-std",
+        float,
+        "es2 / pgpe / openai-es (1.0), cmaes (0: use init-range): start mean N(0, s²·I)",
+    ),
+    ("--max-speed", float, "pgpe: ClipUp's largest step of the centre, L2 (0.15)"),
+    ("--momentum", float, "pgpe: ClipUp's momentum (0.9)"),
+    ("--sigma-lr", float, "pgpe: learning rate of the per-coordinate σ (0.1)"),
+    ("--sigma-max-change", float, "pgpe: largest relative σ change per generation (0.2)"),
+    ("--weight-decay", float, "openai-es: L2 pull of the mean towards 0 (0.001)"),
+    ("--beta1", float, "openai-es: Adam β1 (0.9)"),
+    ("--beta2", float, "openai-es: Adam β2 (0.999)"),
     ("--seed", int, "run seed: all noise and episode seeds derive from it (0)"),
     ("--episodes", int, "episodes per evaluation K; fitness is their mean (1)"),
     ("--max-steps", int, "episode length limit (the task's own by default)"),
@@ -61,9 +85,20 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--config", metavar="FILE", help="run config (TOML or JSON)")
+    p.add_argument(
+        "--recipe",
+        metavar="NAME",
+        help="start from a shipped recipe, e.g. ant-fast (`--recipe list` shows them)",
+    )
     p.add_argument("--resume", metavar="RUN_DIR", help="continue the run in RUN_DIR exactly")
     for flag, typ, help_ in _FLAGS:
         p.add_argument(flag, type=typ, default=None, help=help_)
+    p.add_argument(
+        "--elite-reeval",
+        action="store_true",
+        default=None,
+        help="es1: evaluate the elite again every generation (mean of its evaluations)",
+    )
     p.add_argument(
         "--no-retry",
         dest="retry",
@@ -110,25 +145,49 @@ def _parse_task_args(items: list[str]) -> dict[str, Any]:
 
 
 def cli_values(args: argparse.Namespace) -> dict[str, Any]:
-    keys = [f[0][2:].replace("-", "_") for f in _FLAGS] + ["retry", "plugins"]
+    keys = [f[0][2:].replace("-", "_") for f in _FLAGS] + ["retry", "plugins", "elite_reeval"]
     vals = {k: getattr(args, k) for k in keys if getattr(args, k) is not None}
     if args.task_kwargs is not None:
         vals["task_kwargs"] = _parse_task_args(args.task_kwargs)
     return vals
 
 
+def _list_recipes() -> int:
+    from wnchl.recipes import description, recipe_names
+
+    for name in recipe_names():
+        print(f"{name}: {description(name)}")
+    return 0
+
+
+def _merge(base: dict[str, Any], top: dict[str, Any]) -> dict[str, Any]:
+    """``top`` over ``base``; their ``task_kwargs`` tables are merged key by key."""
+    out = {**base, **top}
+    if "task_kwargs" in base and "task_kwargs" in top:
+        out["task_kwargs"] = {**base["task_kwargs"], **top["task_kwargs"]}
+    return out
+
+
 def run(args: argparse.Namespace) -> int:
+    if args.recipe == "list":
+        return _list_recipes()
     flags = cli_values(args)
     if args.resume:
-        if args.config:
-            raise ConfigError("--resume takes its settings from the run; drop --config")
+        if args.config or args.recipe:
+            which = "--config" if args.config else "--recipe"
+            raise ConfigError(f"--resume takes its settings from the run; drop {which}")
         result = resume(args.resume, overrides=flags, progress=args.progress)
     else:
-        values = load_config_file(args.config) if args.config else {}
-        if "task_kwargs" in values and "task_kwargs" in flags:
-            flags["task_kwargs"] = {**values["task_kwargs"], **flags["task_kwargs"]}
-        values.update(flags)
-        cfg = make_config(values, source=args.config or "command line")
+        values: dict[str, Any] = {}
+        if args.recipe:
+            from wnchl.recipes import load_recipe
+
+            values = load_recipe(args.recipe)
+        if args.config:
+            values = _merge(values, load_config_file(args.config))
+        values = _merge(values, flags)
+        source = args.config or (f"recipe {args.recipe}" if args.recipe else "command line")
+        cfg = make_config(values, source=source)
         result = train(cfg, progress=args.progress)
     if result.interrupted:
         print(

@@ -34,15 +34,23 @@ terms, and ``terminated``. Found:
   22-point mean, i.e. it equals the original's episodes 2, 3, ...
 - One ``getJointStates``/``getLinkStates``/``getContactPoints`` call per step
   instead of the original's per-joint, per-part and per-foot calls returns
-  identical values, and so do the Python-float rewrites of the original's small
-  NumPy expressions (clips, means via :func:`pairwise_sum`); the NumPy calls
-  whose bits may depend on the BLAS/libm build (``dot``, ``arctan2``, ``sin``,
-  ``cos``) are kept as the original makes them.
+  identical values (as does one ``resetJointStatesMultiDof`` and one
+  ``setJointMotorControlArray`` per reset instead of 16 calls), and so do the
+  Python-float rewrites of the original's small NumPy expressions (clips, means
+  via :func:`pairwise_sum`); the NumPy calls whose bits may depend on the
+  BLAS/libm build (``dot``, ``arctan2``, ``sin``, ``cos``) are kept as the
+  original makes them.
 
-Speed (``python -m bench ant``, 2 shared cores under load): ``env.step`` costs
-~1.45x a bare ``setJointMotorControlArray`` + ``stepSimulation`` with the same
-actions; what remains is mostly pybullet's state queries (``getLinkStates``
-alone is ~20 µs) and the NumPy calls kept for bitwise fidelity.
+Speed, in instructions per step (``python tools/ant_step_cost.py``, valgrind: immune
+to the load of a shared machine; ant-medium, one random NcHL genome, 300 steps): bare
+physics (``setJointMotorControlArray`` + ``stepSimulation``) 1.83 M; ``env.step`` adds
+0.51 M (28 %), of which pybullet's own query calls are 0.27 M (15 %): each of
+``getBasePositionAndOrientation``, ``getBaseVelocity``, ``getJointStates`` and
+``getLinkStates`` makes a full actual-state request (~37 k each) and ``getLinkStates``
+builds 120 tuples. The rest is the Python and NumPy arithmetic of the observation,
+kept as the original does it where bits could depend on it (``dot``, ``arctan2``,
+``sin``, ``cos``). Through pybullet's Python API the queries cannot shrink further; a
+single actual-state request needs its C API.
 """
 
 from __future__ import annotations
@@ -57,6 +65,7 @@ from typing import Any
 import numpy as np
 
 from wnchl.errors import WnchlError
+from wnchl.limits import MAX_INT, integer
 from wnchl.tasks.base import Task, register_task
 
 DT = 0.0165  # one env step = one stepSimulation of 4 substeps of 0.0165/4 s
@@ -120,6 +129,20 @@ def pairwise_sum(xs: list[float]) -> float:
     return 0.0 + res
 
 
+def _sum8(x: list[float]) -> float:
+    """``pairwise_sum`` of exactly 8 values, unrolled (the electricity means)."""
+    return 0.0 + (((x[0] + x[1]) + (x[2] + x[3])) + ((x[4] + x[5]) + (x[6] + x[7])))
+
+
+def _sum22(x: list[float]) -> float:
+    """``pairwise_sum`` of exactly 22 values, unrolled (the body's x/y mean over 22 parts):
+    8 running sums over x[0:16], combined pairwise, then x[16:22] added in turn."""
+    res = (((x[0] + x[8]) + (x[1] + x[9])) + ((x[2] + x[10]) + (x[3] + x[11]))) + (
+        ((x[4] + x[12]) + (x[5] + x[13])) + ((x[6] + x[14]) + (x[7] + x[15]))
+    )
+    return 0.0 + (((((res + x[16]) + x[17]) + x[18]) + x[19]) + x[20]) + x[21]
+
+
 class AntEnv:
     """AntBulletEnv-v0 on one private pybullet world (DIRECT, headless).
 
@@ -147,7 +170,8 @@ class AntEnv:
         self._steps = 0
         self._feet_contact = [0.0] * 4
         self._nan_seen = False
-        self.joint_speeds = np.zeros(ACT_SIZE, dtype=np.float32)
+        self._j = np.zeros(2 * ACT_SIZE, dtype=np.float32)
+        self._speeds = [0.0] * ACT_SIZE
         self.joints_at_limit = 0
 
     # -- world -------------------------------------------------------------------------
@@ -234,21 +258,25 @@ class AntEnv:
         cid = self._cid
         pb.restoreState(self._state_id, physicsClientId=cid)
         self._world_settings()
-        for k, j in enumerate(_REV):
-            pb.resetJointState(
-                self.robot, j, targetValue=float(q[k]), targetVelocity=0, physicsClientId=cid
-            )
-            pb.setJointMotorControl2(
-                self.robot,
-                j,
-                controlMode=pb.POSITION_CONTROL,
-                targetPosition=0,
-                targetVelocity=0,
-                positionGain=0.1,
-                velocityGain=0.1,
-                force=0,
-                physicsClientId=cid,
-            )
+        # One call each for the 8 joints (the original makes 16): the same pose and motors.
+        pb.resetJointStatesMultiDof(
+            self.robot,
+            _REV,
+            targetValues=[[v] for v in q.tolist()],
+            targetVelocities=[[0.0]] * ACT_SIZE,
+            physicsClientId=cid,
+        )
+        pb.setJointMotorControlArray(
+            self.robot,
+            _REV,
+            pb.POSITION_CONTROL,
+            targetPositions=[0.0] * ACT_SIZE,
+            targetVelocities=[0.0] * ACT_SIZE,
+            positionGains=[0.1] * ACT_SIZE,
+            velocityGains=[0.1] * ACT_SIZE,
+            forces=[0.0] * ACT_SIZE,
+            physicsClientId=cid,
+        )
         self._feet_contact = [0.0] * 4
         self._initial_z = None
         self._steps = 0
@@ -291,10 +319,9 @@ class AntEnv:
             fc[i] = 1.0 if link in touching else 0.0
 
         if a.dtype == np.float64:  # np.mean's float64 arithmetic, in Python floats
-            speeds = self.joint_speeds.tolist()
-            power = [abs(x * v) for x, v in zip(al, speeds, strict=True)]
-            electricity = -2.0 * (pairwise_sum(power) / ACT_SIZE)
-            electricity += -0.1 * (pairwise_sum([x * x for x in al]) / ACT_SIZE)
+            power = [abs(x * v) for x, v in zip(al, self._speeds, strict=True)]
+            electricity = -2.0 * (_sum8(power) / ACT_SIZE)
+            electricity += -0.1 * (_sum8([x * x for x in al]) / ACT_SIZE)
         else:  # float32 actions: float32 products and sums, as NumPy does them
             electricity = -2.0 * float(np.abs(a * self.joint_speeds).mean())
             electricity += -0.1 * float(np.square(a).mean())
@@ -332,40 +359,43 @@ class AntEnv:
         return pb.getBasePositionAndOrientation(self.robot, physicsClientId=self._cid)[0]
 
     # -- observation: same expressions (and float types) as WalkerBase.calc_state -------
-    def _calc_state(self) -> tuple[np.ndarray, Any, tuple[float, float]]:
+    def _calc_state(self) -> tuple[np.ndarray, float, tuple[float, float]]:
         # Python-float arithmetic where the original uses it, NumPy calls where it
-        # uses NumPy (reductions, dot, trig), so every bit agrees; see the docstring.
+        # uses NumPy (dot, trig), so every bit agrees; see the docstring.
         cid = self._cid
         robot = self.robot
         js = pb.getJointStates(robot, _REV, physicsClientId=cid)
+        mid, rng = self._jmid_l, self._jrange_l
         rel = []
-        for (q, qd, _, _), mid, rng in zip(js, self._jmid_l, self._jrange_l, strict=True):
-            rel.append(2 * (q - mid) / rng)
-            rel.append(0.1 * qd)
+        for k in range(ACT_SIZE):
+            st = js[k]
+            rel.append(2 * (st[0] - mid[k]) / rng[k])
+            rel.append(0.1 * st[1])
         j = np.array(rel, dtype=np.float32)  # unclipped: speeds and limits use these
         jl = j.tolist()
-        self.joint_speeds = j[1::2]
-        self.joints_at_limit = sum(abs(v) > _LIMIT32 for v in jl[0::2])
+        self._j = j
+        self._speeds = jl[1::2]
+        lim = _LIMIT32
+        self.joints_at_limit = len([v for v in jl[0::2] if v > lim or v < -lim])
 
         base_pos, base_orn = pb.getBasePositionAndOrientation(robot, physicsClientId=cid)
-        links = pb.getLinkStates(robot, self._links, physicsClientId=cid)
+        pos = [ls[0] for ls in pb.getLinkStates(robot, self._links, physicsClientId=cid)]
         # np.mean over the original's part order: link 0, torso (base), links 1..19, floor.
-        xs = [links[0][0][0], base_pos[0]]
-        ys = [links[0][0][1], base_pos[1]]
-        for ls in links[1:]:
-            xs.append(ls[0][0])
-            ys.append(ls[0][1])
+        xs = [p[0] for p in pos]
+        ys = [p[1] for p in pos]
+        xs.insert(1, base_pos[0])
+        ys.insert(1, base_pos[1])
         xs.append(self._floor_xyz[0])
         ys.append(self._floor_xyz[1])
-        bx = np.float64(pairwise_sum(xs) / len(xs))
-        by = np.float64(pairwise_sum(ys) / len(xs))
+        bx = _sum22(xs) / 22
+        by = _sum22(ys) / 22
         z = base_pos[2]
         if self._initial_z is None:
             self._initial_z = z
         r, p, yaw = pb.getEulerFromQuaternion(base_orn)
-        theta = np.arctan2(TARGET_Y - by, TARGET_X - bx)
+        theta = float(np.arctan2(TARGET_Y - by, TARGET_X - bx))
         d = np.array([TARGET_Y - by, TARGET_X - bx])
-        dist = np.sqrt(d.dot(d))  # np.linalg.norm's own computation for a 1-D vector
+        dist = math.sqrt(d.dot(d))  # np.linalg.norm's own computation for a 1-D vector
         angle_to_target = theta - yaw
         rot = self._rot  # [[cos, -sin, 0], [sin, cos, 0], [0, 0, 1]] of -yaw
         c, s = np.cos(-yaw), np.sin(-yaw)
@@ -374,7 +404,7 @@ class AntEnv:
         rot[1, 0] = s
         rot[1, 1] = c
         lin_vel = pb.getBaseVelocity(robot, physicsClientId=cid)[0]
-        vx, vy, vz = np.dot(rot, np.array(lin_vel)).tolist()
+        vx, vy, vz = np.dot(rot, lin_vel).tolist()
         vals = [
             z - self._initial_z,
             float(np.sin(angle_to_target)),
@@ -385,14 +415,20 @@ class AntEnv:
             r,
             p,
         ]
-        vals.extend(jl)
-        vals.extend(self._feet_contact)
-        self._nan_seen = any(v != v for v in vals)
-        # Clipping before the float32 cast equals clipping after it (±5 are exact).
-        obs = np.array(
-            [-5.0 if v < -5.0 else (5.0 if v > 5.0 else v) for v in vals], dtype=np.float32
-        )
-        return obs, dist, (float(bx), float(by))
+        vals += jl
+        vals += self._feet_contact
+        total = sum(vals)  # NaN in, NaN out; only then (or inf - inf) look closer
+        self._nan_seen = total != total and any(v != v for v in vals)
+        # Clipping after the float32 cast equals clipping before it (±5 are exact); NaN stays.
+        obs = np.array(vals, dtype=np.float32)
+        np.minimum(obs, 5.0, out=obs)
+        np.maximum(obs, -5.0, out=obs)
+        return obs, dist, (bx, by)
+
+    @property
+    def joint_speeds(self) -> np.ndarray:
+        """The 8 joint speed observations (float32), as of the last observation."""
+        return self._j[1::2]
 
 
 class AntFitness:
@@ -459,7 +495,7 @@ def make_ant_task(
         raise WnchlError(f"task {name}: unknown option(s) {sorted(kwargs)}")
     if hidden is not None:
         raise WnchlError(f"task {name}: hidden applies to gym: tasks; the Ant presets fix sizes")
-    limit = int(max_steps)
+    limit = integer(f"task {name}: max_steps", max_steps, lo=1, hi=MAX_INT, error=WnchlError)
     return Task(
         name=name,
         sizes=PRESETS[name],
