@@ -417,7 +417,7 @@ def verify_live(
     )
     fails = list(cmp.failures)
     notes: list[str] = []
-    verdict, _ = _judge_closed_loop(rows, tol_fit, fixed, fails, notes)  # type: ignore[arg-type]
+    verdict, _ = _judge_closed_loop(rows, tol_fit, fixed, fails, notes)
     size = measure(cm, target) if with_size and target.family != "host" else None
     fails += _size_failures(size, None, target)
     allc = np.concatenate(costs) if costs else None
