@@ -397,14 +397,14 @@ def test_bad_policies_refused(tmp_path):
     rules[4, 3] = np.nan
     bad = wnchl.make_policy("nchl", sizes, np.nan_to_num(rules))
     object.__setattr__(bad, "rules", rules)  # what a corrupt file would carry
-    msg = r"1 non-finite rule value\(s\) \(first: row 4, column C\)"
+    msg = r"1 non-finite rule value\(s\) \(first: row 4, column C, value nan\)"
     with pytest.raises(ExportError, match=msg):
         export_policy(bad, tmp_path / "x")
     huge = wnchl.make_policy("nchl", sizes, np.zeros((9, 5)))
     object.__setattr__(huge, "rules", np.full((9, 5), 1e39))  # make_policy refuses |r| > 1e3
-    with pytest.raises(ExportError, match="overflows float32"):
-        to_cmodel(huge, dtype="float32")
-    to_cmodel(huge, dtype="float64")  # fine in double
+    for dtype in ("float32", "float64"):  # refused as the Python side refuses it, any dtype
+        with pytest.raises(ExportError, match=r"45 rule value\(s\) beyond ±1000 .*refusing"):
+            to_cmodel(huge, dtype=dtype)
 
     class Lstm:
         model = "lstm"
@@ -483,12 +483,14 @@ def test_cli_export_and_firmware_example(tmp_path, capsys):
 
 def test_export_and_verify_options_share_one_vocabulary():
     from wnchl.cli import build_parser
-    from wnchl.vocab import ACTIVATION_DTYPES, DTYPES, MODELS
+    from wnchl.vocab import ACTIVATION_DTYPES, ARITHMETICS, DTYPES, MODELS
 
     sub = next(a for a in build_parser()._actions if a.dest == "command")
     for cmd in ("export", "verify"):
         opts = {a.dest: a for a in sub.choices[cmd]._actions}
         assert tuple(opts["dtype"].choices) == DTYPES
         assert tuple(opts["activation_dtype"].choices) == ACTIVATION_DTYPES
-        assert opts["activation_dtype"].default == "float"
+        # None: the arithmetic's own (float, or int8 with --arithmetic fixed)
+        assert opts["activation_dtype"].default is None
+        assert tuple(opts["arithmetic"].choices) == ARITHMETICS
         assert tuple(opts["model"].choices) == MODELS
