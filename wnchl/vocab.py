@@ -20,6 +20,12 @@ W0_INITS = ("zeros", "uniform")
 ARITHMETICS = ("float", "fixed")
 # Stored-activation formats that fixed-point arithmetic can use (the first is its default).
 FIXED_ACTIVATION_DTYPES = ("int8", "int16")
+# --progress of every long command (wnchl.progress): a bar on a terminal by default.
+PROGRESS = ("auto", "bar", "lines", "off")
+# --target of export / verify (wnchl.targets.registry holds what each one is).
+TARGET_NAMES = ("host", "cortex-m4", "cortex-m0plus", "atmega328p", "atmega2560")
+# --arduino BOARD (wnchl.targets.boards: which chip each one has).
+ARDUINO_BOARDS = ("uno", "nano", "mega", "zero")
 
 
 def choose(what: str, value: object, allowed: tuple[str, ...]) -> str:

@@ -45,6 +45,7 @@ from wnchl.checks.floor import floor_controller
 from wnchl.codegen.generate import generate
 from wnchl.errors import WnchlError
 from wnchl.export import MemoryReport, memory_report, to_cmodel
+from wnchl.progress import Progress, Ticking
 from wnchl.tasks.base import Task, make_task
 from wnchl.tasks.runner import Controller, run_episode
 
@@ -302,6 +303,7 @@ def verify(
     name: str = "policy",
     arithmetic: str = "float",
     activation_dtype: str | None = None,
+    progress: Progress | None = None,
 ) -> VerifyReport:
     """Check the C export of ``policy`` against its Python controller on ``task``.
 
@@ -313,6 +315,8 @@ def verify(
             fixed arithmetic has a float32 interface and ignores it.
         max_steps: cap on episode length (default: the task's).
         arithmetic, activation_dtype: ``"fixed"`` checks the integer export (int8 / int16).
+        progress: advanced by one per control step of the lockstep and the closed-loop
+            run (``2 · episodes · max_steps`` in all; an episode that ends early jumps).
 
     Pass/fail (tolerances: :mod:`wnchl.checks.compare`): fixed point, every action
     bit-identical and every closed-loop fitness and step count equal; float64, lockstep
@@ -370,12 +374,26 @@ def verify(
                 alt=None if fixed else floor_controller(policy, np.float64),
             )
             r_py = run_episode(
-                lock, env, task_obj.make_fitness(), seed=s, max_steps=steps_cap, record=True
+                Ticking(lock, progress),
+                env,
+                task_obj.make_fitness(),
+                seed=s,
+                max_steps=steps_cap,
+                record=True,
             )
+            if progress is not None:
+                progress.update(steps_cap - r_py.steps)
             c = lib.controller()
             r_c = run_episode(
-                c, env, task_obj.make_fitness(), seed=s, max_steps=steps_cap, record=True
+                Ticking(c, progress),
+                env,
+                task_obj.make_fitness(),
+                seed=s,
+                max_steps=steps_cap,
+                record=True,
             )
+            if progress is not None:
+                progress.update(steps_cap - r_c.steps)
             assert r_py.trajectory is not None and r_c.trajectory is not None  # record=True
             o_py, o_c = r_py.trajectory.observations, r_c.trajectory.observations
             t = min(len(o_py), len(o_c))
