@@ -241,7 +241,7 @@ def test_emulator_detects_a_wrong_export(monkeypatch):
     monkeypatch.setattr(
         on_target,
         "python_actions",
-        lambda pol, o, dt, adt="float": real(pol.with_model("wnchl", mw=3), o, dt, adt),
+        lambda pol, o, dt, adt="float", *a: real(pol.with_model("wnchl", mw=3), o, dt, adt, *a),
     )
     chk = on_target.verify_on_target(
         p,

@@ -10,7 +10,7 @@ import pytest
 
 import wnchl
 import wnchl.checks.verify as wv
-from wnchl.checks.compare import ACTION_ABS
+from wnchl.checks.compare import ACTION_ABS, FITNESS_REL
 from wnchl.checks.verify import verify
 from wnchl.export import c_controller
 from wnchl.tasks.base import Task, register_task
@@ -125,7 +125,8 @@ def test_cli_default_float32_also_gates_the_float64_closed_loop(tmp_path, capsys
     path = toy_policy("wnchl").save(tmp_path / "toy.policy")
     assert main(["verify", str(path), "--json", "--progress", "off"]) == 0
     data = json.loads(capsys.readouterr().out)  # --json alone: only the JSON on stdout
-    assert data["dtype"] == "float32" and data["fitness_rel_tol"] is None  # reported only
+    # issue 13: the float32 closed loop is judged too (its own tolerance, TOST if chaotic)
+    assert data["dtype"] == "float32" and data["fitness_rel_tol"] == FITNESS_REL["float32"]
     f64 = data["float64_build"]
     assert f64["dtype"] == "float64" and f64["fitness_rel_tol"] == 1e-6 and f64["passed"]
     assert f64["episodes"][0]["fitness_rel_diff"] <= 1e-6
@@ -139,7 +140,7 @@ def test_cli_default_float32_also_gates_the_float64_closed_loop(tmp_path, capsys
     assert main(["verify", str(path), "--progress", "off"]) == 1  # the default gates it
     assert main(["verify", str(path), "--dtype", "float64", "--progress", "off"]) == 1
     monkeypatch.setattr(wv, "verify", real)
-    assert verify(toy_policy("wnchl"), dtype="float32").fitness_rel_tol is None
+    assert verify(toy_policy("wnchl"), dtype="float32").fitness_rel_tol == FITNESS_REL["float32"]
 
 
 def test_demo_export_and_verify(tmp_path, capsys, monkeypatch):
