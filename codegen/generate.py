@@ -35,10 +35,10 @@ from typing import Any
 
 import jinja2
 import numpy as np
-from wnchl.c_runtime import RUNTIME_HEADERS
 from wnchl.c_runtime import read as read_runtime
+from wnchl.c_runtime import runtime_headers
 
-from wnchl.vocab import ACTIVATION_DTYPES, DTYPES, MODELS
+from wnchl.vocab import ACTIVATION_DTYPES, ARITHMETICS, DTYPES, MODELS
 
 VARIANTS = ("lowrank", "naive")
 _QBITS = {"int16": 15, "int8": 7}
@@ -63,6 +63,9 @@ class CModel:
         source: one line saying where the model came from (goes in the banner).
         activation_dtype: stored activations as ``"float"`` (``real_t``), ``"int16"``
             (Q15) or ``"int8"`` (Q7), rounded as ``wnchl.models.base.quantize`` does.
+        arithmetic: ``"float"`` (``wnchl_kernel_float.h``) or ``"fixed"`` (integer
+            arithmetic, ``wnchl_kernel_fixed.h``; ``dtype`` is then the float32 interface).
+        fixed: for fixed arithmetic, the data of :func:`wnchl.fixedpoint.cdata.cdata`.
     """
 
     name: str
@@ -77,6 +80,9 @@ class CModel:
     source: str = ""
     version: str = field(default="")
     activation_dtype: str = "float"
+    arithmetic: str = "float"
+    fixed: dict | None = None  # fixed point: integer tables, exponents, widths (cdata)
+    obs_bound: float = 1e4  # identity inputs clamp to ±this (wnchl.models.bounds.OBS_BOUND)
 
 
 @dataclass(frozen=True)
@@ -164,6 +170,12 @@ def _fmt(x: float, dtype: str) -> str:
     if dtype == "float32":
         return f"{np.float32(x)!s}f"
     return repr(float(x))
+
+
+def _iarray(values: np.ndarray, per_line: int = 12) -> str:
+    vals = [str(int(v)) + ("L" if abs(int(v)) > 32767 else "") for v in np.ravel(values)]
+    lines = [", ".join(vals[i : i + per_line]) for i in range(0, len(vals), per_line)]
+    return ",\n    ".join(lines)
 
 
 def _carray(values: np.ndarray, dtype: str, per_line: int = 6) -> str:
@@ -262,7 +274,18 @@ def _context(m: CModel) -> dict:
         )
     is32 = m.dtype == "float32"
     qbits = _QBITS.get(m.activation_dtype, 0)
+    fxd = None
+    if m.arithmetic == "fixed" and m.fixed is not None:
+        fxd = dict(m.fixed)
+        fxd["tables"] = [
+            dict(t, length=len(t["values"]), body=_iarray(t["values"])) for t in m.fixed["tables"]
+        ]
+        fxd["tanh_len"] = len(m.fixed["tanh"])
+        fxd["tanh_body"] = _iarray(m.fixed["tanh"])
     return dict(
+        arithmetic=m.arithmetic,
+        fxd=fxd,
+        obs_bound=repr(float(m.obs_bound)),
         quant=bool(qbits),
         qbits=qbits,
         act_dtype=m.activation_dtype,
@@ -317,17 +340,27 @@ def check(m: CModel) -> None:
         raise ValueError("the naive variant keeps float activations only")
     if m.input_activation not in ("tanh", "identity"):
         raise ValueError(f"unknown input activation {m.input_activation!r}")
+    if m.arithmetic not in ARITHMETICS:
+        raise ValueError(f"unknown arithmetic {m.arithmetic!r}")
+    if m.arithmetic == "fixed" and (
+        m.fixed is None
+        or m.variant != "lowrank"
+        or m.dtype != "float32"
+        or m.activation_dtype not in ("int8", "int16")
+    ):
+        raise ValueError("fixed arithmetic: float32 interface, int8 / int16 activations, data")
 
 
 def generate(m: CModel) -> CSources:
     """Render ``NAME.h``, ``NAME.c`` and the runtime headers they include."""
     check(m)
     ctx = _context(m)
+    body = "controller_fixed.c.j2" if m.arithmetic == "fixed" else "controller.c.j2"
     files = {
         f"{m.name}.h": _ENV.get_template("controller.h.j2").render(ctx),
-        f"{m.name}.c": _ENV.get_template("controller.c.j2").render(ctx),
+        f"{m.name}.c": _ENV.get_template(body).render(ctx),
     }
-    files.update({h: read_runtime(h) for h in RUNTIME_HEADERS})
+    files.update({h: read_runtime(h) for h in runtime_headers(m.arithmetic)})
     return CSources(name=m.name, files=files, layout=ctx["layout"])
 
 
@@ -420,6 +453,11 @@ def render_arduino(
         out[rel] = _ENV.get_template(f"arduino/{rel}.j2").render(ctx)
     out[f"examples/{m.name}/{m.name}.ino"] = _ENV.get_template("arduino/example.ino.j2").render(ctx)
     return out
+
+
+def render_live(m: CModel) -> str:
+    """The live firmware: one control step per message from the simulator loop."""
+    return _ENV.get_template("live.c.j2").render(_context(m))
 
 
 def render_firmware(m: CModel, observations: np.ndarray, rec_source: str = "") -> str:

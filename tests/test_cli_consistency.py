@@ -26,7 +26,7 @@ from wnchl.train import TrainConfig
 register_toy()
 DOCS = Path(__file__).resolve().parents[1] / "docs" / "cli.md"
 # Flags whose default differs between commands on purpose: docs/cli.md says why.
-DIFFERENT_ON_PURPOSE = ("--episodes", "--model", "--mw", "--out")
+DIFFERENT_ON_PURPOSE = ("--arithmetic", "--episodes", "--model", "--mw", "--out")
 
 
 def _commands() -> dict[str, argparse.ArgumentParser]:

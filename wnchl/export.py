@@ -32,10 +32,11 @@ from wnchl.codegen.generate import (
     render_cmake,
 )
 from wnchl.errors import WnchlError
+from wnchl.fixedpoint.cdata import cdata
+from wnchl.models.bounds import OBS_BOUND, check_rules
 from wnchl.models.nchl import initial_weights
-from wnchl.nets import COLUMNS
 from wnchl.policyfile import as_path
-from wnchl.vocab import ACTIVATION_DTYPES, DTYPES, MODELS
+from wnchl.vocab import ACTIVATION_DTYPES, ARITHMETICS, DTYPES, FIXED_ACTIVATION_DTYPES, MODELS
 
 if TYPE_CHECKING:
     from wnchl.policy import Policy
@@ -88,7 +89,8 @@ def to_cmodel(
     model: str | None = None,
     mw: int | None = None,
     variant: str = "lowrank",
-    activation_dtype: str = "float",
+    activation_dtype: str | None = None,
+    arithmetic: str = "float",
 ) -> CModel:
     """Validate ``policy`` (optionally converted to ``model`` / ``mw``) for export.
 
@@ -100,9 +102,29 @@ def to_cmodel(
         mw: window length for a WNcHL export (overrides the policy's).
         variant: ``"lowrank"`` (the export) or ``"naive"`` (WNcHL benchmark baseline).
         activation_dtype: stored activations ``"float"``, ``"int16"`` (Q15) or ``"int8"``
-            (Q7); the Python twin is ``policy.controller(activation_dtype=...)``.
+            (Q7); the Python twin is ``policy.controller(activation_dtype=...)``. Default
+            "float", or "int8" with fixed arithmetic.
+        arithmetic: ``"float"`` or ``"fixed"`` (integer arithmetic; float32 interface;
+            the Python twin is ``policy.controller(arithmetic="fixed", ...)``).
     """
     check_name(name)
+    if arithmetic not in ARITHMETICS:
+        raise ExportError(f"arithmetic must be one of {', '.join(ARITHMETICS)}, got {arithmetic!r}")
+    if activation_dtype is None:
+        activation_dtype = FIXED_ACTIVATION_DTYPES[0] if arithmetic == "fixed" else "float"
+    if arithmetic == "fixed":
+        if activation_dtype not in FIXED_ACTIVATION_DTYPES:
+            raise ExportError(
+                "fixed arithmetic stores activations as int8 or int16 (Q7 / Q15), "
+                f"not {activation_dtype!r}"
+            )
+        if dtype != "float32":
+            raise ExportError(
+                "a fixed-point export takes float32 observations and returns float32 actions "
+                f"(--dtype float32), not {dtype}"
+            )
+        if variant != "lowrank":
+            raise ExportError("the naive variant is a float benchmark baseline only")
     if activation_dtype not in ACTIVATION_DTYPES:
         raise ExportError(
             f"activation dtype must be one of {', '.join(ACTIVATION_DTYPES)}, "
@@ -127,23 +149,23 @@ def to_cmodel(
             raise ExportError("a wnchl export needs a window length (--mw)")
         policy = policy.with_model(target, mw=mw)
     rules = np.asarray(policy.rules, dtype=np.float64)
-    bad = ~np.isfinite(rules)
-    if bad.any():
-        r, c = np.argwhere(bad)[0]
-        raise ExportError(
-            f"policy has {int(bad.sum())} non-finite rule value(s) (first: row {r}, "
-            f"column {COLUMNS[c]}); refusing to export"
-        )
-    if dtype == "float32":
-        big = np.abs(rules) > np.finfo(np.float32).max
-        if big.any():
-            r, c = np.argwhere(big)[0]
-            raise ExportError(
-                f"rule value {rules[r, c]:g} (row {r}, column {COLUMNS[c]}) overflows float32"
-            )
+    try:  # the Python side's refusal (wnchl.models.bounds), in the same words
+        check_rules(rules)
+    except WnchlError as exc:
+        raise ExportError(f"policy has {exc}; refusing to export") from None
     w0 = None
     if policy.model != "wnchl" and policy.w0 != "zeros":
         w0 = initial_weights(tuple(policy.sizes), policy.w0, policy.seed)
+    fixed = None
+    if arithmetic == "fixed":
+        fixed = cdata(
+            policy.model,
+            tuple(int(s) for s in policy.sizes),
+            rules,
+            activation_dtype=activation_dtype,
+            mw=policy.mw,
+            w0=w0,
+        )
     source = f"{policy.model} policy, sizes {'-'.join(map(str, policy.sizes))}"
     if getattr(policy, "task", None):
         source += f", task {policy.task}"
@@ -164,6 +186,9 @@ def to_cmodel(
         source=source,
         version=wnchl.__version__,
         activation_dtype=activation_dtype,
+        arithmetic=arithmetic,
+        fixed=fixed,
+        obs_bound=OBS_BOUND,
     )
 
 
@@ -207,6 +232,7 @@ class MemoryReport:
     host_bss: int | None
     note: str = ""
     activation_dtype: str = "float"
+    arithmetic: str = "float"
 
     def as_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -219,7 +245,8 @@ class MemoryReport:
         lines = [
             f"memory report: {self.name} ({self.model}, {'-'.join(map(str, self.sizes))}, "
             f"{self.dtype}{f', M_w = {self.mw}' if self.mw else ''}"
-            f"{f', activations {adt}' if adt != 'float' else ''})",
+            f"{f', activations {adt}' if adt != 'float' else ''}"
+            f"{', integer fixed point' if self.arithmetic == 'fixed' else ''})",
             f"  rules (const, flash) : {self.rule_values:>8} values = {self.rule_bytes:>9} B",
             f"  state (RAM, sizeof)  : {self.state_values:>8} values = "
             f"{self.state_bytes if self.state_bytes is not None else '?':>9} B"
@@ -252,6 +279,15 @@ def memory_report(cm: CModel, src: CSources | None = None, *, measure: bool = Tr
     rule_min = lay.rule_values - (w if cm.w0 is not None else 0)
     mw = int(cm.mw or 0)
     paper = {"hl": w + 5 * w, "nchl": w + 5 * n, "wnchl": 5 * n + mw * n}[cm.model]
+    act_bytes = {"int8": 1, "int16": 2}.get(cm.activation_dtype)
+    rule_bytes = lay.rule_values * bpv
+    min_bytes = (rule_min + plastic) * bpv
+    if cm.arithmetic == "fixed" and cm.fixed is not None:
+        # integer tables: rules of the activation width, W⁰ int32; window in that width too
+        rule_bytes = int(cm.fixed["rule_bytes"])
+        w0_bytes = 4 * w if cm.w0 is not None else 0
+        plastic_bpv = act_bytes if cm.model == "wnchl" else 4
+        min_bytes = rule_bytes - w0_bytes + plastic * int(plastic_bpv or bpv)
     state_bytes = text = data = bss = None
     note = ""
     if measure:
@@ -278,18 +314,16 @@ def memory_report(cm: CModel, src: CSources | None = None, *, measure: bool = Tr
         n_neurons=n,
         n_synapses=w,
         rule_values=lay.rule_values,
-        rule_bytes=lay.rule_values * bpv,
+        rule_bytes=rule_bytes,
         state_values=lay.state_values,
         window_values=lay.window_values,
         scratch_values=lay.scratch_values,
         weight_values=lay.weight_values,
-        state_bytes_expected=lay.state_bytes(
-            bpv, act_bytes={"int8": 1, "int16": 2}.get(cm.activation_dtype)
-        ),
+        state_bytes_expected=lay.state_bytes(bpv, act_bytes=act_bytes),
         state_bytes=state_bytes,
         stack_values=lay.stack_values,
         analytic_min_values=rule_min + plastic,
-        analytic_min_bytes=(rule_min + plastic) * bpv,
+        analytic_min_bytes=min_bytes,
         paper_values=paper,
         paper_bytes=paper * bpv,
         host_text=text,
@@ -297,6 +331,7 @@ def memory_report(cm: CModel, src: CSources | None = None, *, measure: bool = Tr
         host_bss=bss,
         note=note,
         activation_dtype=cm.activation_dtype,
+        arithmetic=cm.arithmetic,
     )
 
 
@@ -317,11 +352,18 @@ def export_policy(
     model: str | None = None,
     mw: int | None = None,
     measure: bool = True,
-    activation_dtype: str = "float",
+    activation_dtype: str | None = None,
+    arithmetic: str = "float",
 ) -> ExportResult:
     """Write the C export of ``policy`` into ``out_dir`` and return files + memory report."""
     cm = to_cmodel(
-        policy, name=name, dtype=dtype, model=model, mw=mw, activation_dtype=activation_dtype
+        policy,
+        name=name,
+        dtype=dtype,
+        model=model,
+        mw=mw,
+        activation_dtype=activation_dtype,
+        arithmetic=arithmetic,
     )
     src = generate(cm)
     out = as_path(out_dir, "out_dir")
@@ -426,16 +468,21 @@ def c_controller(
     model: str | None = None,
     mw: int | None = None,
     variant: str = "lowrank",
-    activation_dtype: str = "float",
+    activation_dtype: str | None = None,
+    arithmetic: str = "float",
 ) -> CController:
-    """Export ``policy``, compile it on the host and return a fresh C controller."""
+    """Export ``policy``, compile it on the host and return a fresh C controller.
+
+    Fixed arithmetic always has a float32 interface (``dtype`` is then ignored).
+    """
     cm = to_cmodel(
         policy,
         name=name,
-        dtype=dtype,
+        dtype="float32" if arithmetic == "fixed" else dtype,
         model=model,
         mw=mw,
         variant=variant,
         activation_dtype=activation_dtype,
+        arithmetic=arithmetic,
     )
     return load_library(cm).controller()

@@ -14,7 +14,14 @@ from typing import Any
 
 import numpy as np
 
-from wnchl.commands.flags import add_json, add_model_conversion, add_progress, emit_json
+from wnchl.commands.flags import (
+    add_activation_dtype,
+    add_arithmetic,
+    add_json,
+    add_model_conversion,
+    add_progress,
+    emit_json,
+)
 from wnchl.errors import WnchlError
 from wnchl.limits import MAX_EPISODES, check_mw, check_seed, check_workers, integer
 from wnchl.outputs import check_output_file
@@ -35,6 +42,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the episode seeds (default 0)")
     add_model_conversion(p)
     p.add_argument("--max-steps", type=int, help="episode length limit (the task's own)")
+    add_arithmetic(
+        p, "controller arithmetic (default: the one the policy was trained with, else float)"
+    )
+    add_activation_dtype(p, "stored activations (default: the policy's; float, or int8 with fixed)")
     p.add_argument("--workers", type=int, default=1, help="local worker processes (1)")
     add_json(p, "the scores")
     add_progress(p)
@@ -92,6 +103,14 @@ def run(args: argparse.Namespace) -> int:
         agent = agent.with_model(args.model, mw=args.mw)
     elif args.mw is not None:
         raise WnchlError("--mw goes with --model wnchl")
+    arith = adt = None
+    if hasattr(agent, "with_model"):
+        from wnchl.policy import Deployment, arithmetic_of
+
+        arith, adt = arithmetic_of(agent, args.arithmetic, args.activation_dtype)
+        agent = Deployment(agent, arith, adt)
+    elif args.arithmetic is not None or args.activation_dtype is not None:
+        raise WnchlError("--arithmetic / --activation-dtype apply to a policy, not a baseline")
     task = task_for_policy(agent, task_name) if hasattr(agent, "sizes") else make_task(task_name)
     seeds = eval_seeds(args.seed, args.episodes)
     from wnchl.progress import Progress
@@ -103,6 +122,8 @@ def run(args: argparse.Namespace) -> int:
     label = getattr(agent, "model", args.policy)
     if getattr(agent, "mw", None):
         label += f" (mw={agent.mw})"
+    if arith == "fixed" or adt not in (None, "float"):
+        label += f" [{arith}, activations {adt}]"
     if out != "-":
         print(
             f"{task_name} {label}: mean {scores.mean():.6g} ± {scores.std():.3g} over "
@@ -117,6 +138,8 @@ def run(args: argparse.Namespace) -> int:
                 "task": task_name,
                 "model": getattr(agent, "model", None),
                 "mw": getattr(agent, "mw", None),
+                "arithmetic": arith,
+                "activation_dtype": adt,
                 "seed": args.seed,
                 "seeds": seeds,
                 "scores": scores.tolist(),

@@ -10,6 +10,10 @@ NAME.memory.json / .txt.
 a minimal firmware, reports flash / RAM / stack from the toolchain (NAME.T.json) and
 fails when the controller does not fit the chip; without T's toolchain it says which
 packages to install. ``--activation-dtype int8|int16`` stores activations as Q7 / Q15.
+``--arithmetic fixed`` exports the integer controller (wnchl_kernel_fixed.h: Q7 / Q15
+activations, integer rules and sums, float only for the observations in and actions
+out), bit-identical to ``policy.controller(arithmetic="fixed")``; a policy trained with
+``--arithmetic fixed`` exports that way by default.
 ``--arduino [BOARD]`` also writes an Arduino / PlatformIO library DIR/NAME/ whose example
 sketch reads each input as the policy's task scales it, and checks the state against
 BOARD's RAM (uno, the default; nano, mega, zero): a warning when it does not fit.
@@ -22,7 +26,13 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from wnchl.commands.flags import add_activation_dtype, add_dtype, add_model_conversion, add_target
+from wnchl.commands.flags import (
+    add_activation_dtype,
+    add_arithmetic,
+    add_dtype,
+    add_model_conversion,
+    add_target,
+)
 from wnchl.limits import check_mw
 from wnchl.outputs import check_output_dir
 from wnchl.vocab import ARDUINO_BOARDS
@@ -46,8 +56,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     add_model_conversion(p)
     add_dtype(p, "C real type (default float32)")
     add_activation_dtype(
-        p, "stored activations: the real type (float, default) or Q15 (int16) / Q7 (int8)"
+        p,
+        "stored activations: the real type (float, default) or Q15 (int16) / Q7 (int8); "
+        "int8 with --arithmetic fixed",
     )
+    add_arithmetic(p, "float or fixed (integer) arithmetic (default: the policy's own, else float)")
     add_target(p, "cross-compile for a microcontroller and check the fit")
     p.add_argument(
         "--arduino",
@@ -92,17 +105,13 @@ def policy_path(spec: str) -> Path:
 
 def run(args: argparse.Namespace) -> int:
     import wnchl
-    from wnchl.c_runtime import RUNTIME_HEADERS
+    from wnchl.c_runtime import runtime_headers
     from wnchl.export import check_name, export_arduino, export_policy
+    from wnchl.policy import arithmetic_of
 
     if args.mw is not None:
         check_mw(args.mw, "--mw")
     check_name(args.name)
-    written = [f"{args.name}.{ext}" for ext in ("h", "c", "memory.json", "memory.txt")]
-    written += [*RUNTIME_HEADERS, f"{args.name}.{args.target}.json", args.name]
-    written += ["CMakeLists.txt", "zephyr"]
-    check_output_dir(args.out, "--out", written)
-    adt = args.activation_dtype
     target = None
     if args.target:
         from wnchl.targets import check_cmodel, get_target, require
@@ -110,6 +119,11 @@ def run(args: argparse.Namespace) -> int:
         target = get_target(args.target)
         require(target)  # no toolchain: say which packages, before writing anything
     policy = wnchl.load_policy(policy_path(args.policy))
+    arith, adt = arithmetic_of(policy, args.arithmetic, args.activation_dtype)
+    written = [f"{args.name}.{ext}" for ext in ("h", "c", "memory.json", "memory.txt")]
+    written += [*runtime_headers(arith), f"{args.name}.{args.target}.json", args.name]
+    written += ["CMakeLists.txt", "zephyr"]
+    check_output_dir(args.out, "--out", written)
     if adt in ("int8", "int16") and policy.input_activation == "identity":
         print(
             f"note: with input_activation=identity, {adt} storage clips observations to "
@@ -124,6 +138,7 @@ def run(args: argparse.Namespace) -> int:
         mw=args.mw,
         measure=not args.no_measure,
         activation_dtype=adt,
+        arithmetic=arith,
     )
     for p in res.paths:
         print(f"wrote {p}")

@@ -12,7 +12,7 @@ import json
 import sys
 from typing import Any
 
-from wnchl.vocab import ACTIVATION_DTYPES, DTYPES, MODELS, PROGRESS, TARGET_NAMES
+from wnchl.vocab import ACTIVATION_DTYPES, ARITHMETICS, DTYPES, MODELS, PROGRESS, TARGET_NAMES
 
 # export writes float32 (what a microcontroller runs); verify checks that same export and,
 # on the host, its float64 build in closed loop too (see wnchl.commands.verify).
@@ -44,7 +44,13 @@ def add_dtype(p: argparse.ArgumentParser, help_: str) -> None:
 
 
 def add_activation_dtype(p: argparse.ArgumentParser, help_: str) -> None:
-    p.add_argument("--activation-dtype", choices=ACTIVATION_DTYPES, default="float", help=help_)
+    # None: the arithmetic's own (float; int8 with --arithmetic fixed; eval: the policy's)
+    p.add_argument("--activation-dtype", choices=ACTIVATION_DTYPES, default=None, help=help_)
+
+
+def add_arithmetic(p: argparse.ArgumentParser, help_: str) -> None:
+    # None: the policy's own (the one it was trained with), else float; train: float
+    p.add_argument("--arithmetic", choices=ARITHMETICS, default=None, help=help_)
 
 
 def add_model_conversion(p: argparse.ArgumentParser) -> None:

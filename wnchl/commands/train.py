@@ -17,7 +17,14 @@ from wnchl.errors import ConfigError
 from wnchl.es import STRATEGIES
 from wnchl.parallel import BACKENDS
 from wnchl.train import load_config_file, make_config, resume, train
-from wnchl.vocab import INPUT_ACTIVATIONS, MODELS, PROGRESS, W0_INITS
+from wnchl.vocab import (
+    ACTIVATION_DTYPES,
+    ARITHMETICS,
+    INPUT_ACTIVATIONS,
+    MODELS,
+    PROGRESS,
+    W0_INITS,
+)
 
 # (flag, type, help); the config key is the flag without dashes.
 _FLAGS: list[tuple[str, Any, str]] = [
@@ -63,6 +70,12 @@ _FLAGS: list[tuple[str, Any, str]] = [
     ("--eta", float, "fixed η for every rule (the task's own setting by default)"),
     ("--input-activation", str, "φ on observations: tanh or identity (tanh)"),
     ("--w0", str, "initial weights of hl/nchl: zeros or uniform (zeros)"),
+    ("--arithmetic", str, f"controller arithmetic: {', '.join(ARITHMETICS)} (float)"),
+    (
+        "--activation-dtype",
+        str,
+        f"stored activations: {', '.join(ACTIVATION_DTYPES)} (float; int8 with fixed)",
+    ),
     ("--workers", int, "evaluation workers (1)"),
     ("--backend", str, f"evaluation backend: {', '.join(BACKENDS)} (process)"),
     ("--address", str, "ray cluster address (default: start a local Ray)"),
@@ -78,6 +91,8 @@ _CHOICES: dict[str, tuple[str, ...]] = {
     "--backend": BACKENDS,
     "--input-activation": INPUT_ACTIVATIONS,
     "--w0": W0_INITS,
+    "--arithmetic": ARITHMETICS,
+    "--activation-dtype": ACTIVATION_DTYPES,
 }
 
 

@@ -12,11 +12,20 @@ simulators amplify its rounding), so a float32 check on the host also checks the
 float64 build of the same export (lockstep <= 1e-9, closed-loop fitness to 1e-6):
 the semantics stay gated. ``--dtype float64`` runs the float64 check alone.
 
+``--arithmetic fixed`` checks the integer export (``--activation-dtype int8|int16``;
+default: the arithmetic the policy was trained with): every action must be bit-identical
+to Python's and every closed-loop episode must end with exactly Python's fitness and
+step count. Float exports: the float64 lockstep bound is the larger of 1e-9 and 4x the
+policy's measured rounding floor; chaotic closed loops are judged by a TOST over the
+episodes (inconclusive with fewer than 20).
+
 ``--target T`` instead runs the export on an emulated microcontroller (simavr for AVR,
 qemu mps2 for Cortex-M): a recorded observation sequence from a Python episode of the
 task (``--max-steps``, default 200, fewer when the chip's flash is small) is replayed
 on the target and its actions are compared with the Python model's; reports the cost
 per step (cycles on simavr, instructions on qemu) and the stack high-water mark.
+``--live`` runs the firmware on the emulator inside the simulator loop instead
+(observations in, actions out, one step at a time), for ``--episodes`` episodes.
 """
 
 from __future__ import annotations
@@ -26,6 +35,7 @@ from typing import TYPE_CHECKING, Any
 
 from wnchl.commands.flags import (
     add_activation_dtype,
+    add_arithmetic,
     add_dtype,
     add_json,
     add_model_conversion,
@@ -64,7 +74,17 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--name", default="policy", help="C prefix of the export (default: policy)")
     add_json(p, "the report")
     add_target(p, "run on an emulated microcontroller")
-    add_activation_dtype(p, "stored activations of the --target export (default float)")
+    add_activation_dtype(
+        p,
+        "stored activations of the export (default float; int8 with fixed; a float "
+        "export with int8 / int16 storage is checked with --target)",
+    )
+    add_arithmetic(p, "float or fixed (integer) export (default: the policy's own, else float)")
+    p.add_argument(
+        "--live",
+        action="store_true",
+        help="with --target: run the firmware on the emulator inside the simulator loop",
+    )
     add_progress(p)
     p.set_defaults(func=run)
 
@@ -81,15 +101,26 @@ def run(args: argparse.Namespace) -> int:
         args.json = check_output_file(args.json, "--json")
     if args.max_steps is not None and args.max_steps < 1:
         raise WnchlError(f"--max-steps must be >= 1, got {args.max_steps}")
-    if args.activation_dtype != "float" and not args.target:
-        raise WnchlError(
-            "--activation-dtype applies to a --target run; add --target host "
-            "to check a quantised export on this machine"
-        )
+    if args.live and not args.target:
+        raise WnchlError("--live runs the firmware on an emulated chip: give --target T")
     policy = wnchl.load_policy(policy_path(args.policy))
+    from wnchl.policy import arithmetic_of
+
+    args.arithmetic, args.activation_dtype = arithmetic_of(
+        policy, args.arithmetic, args.activation_dtype
+    )
+    fixed = args.arithmetic == "fixed"
+    if fixed and args.dtype == "float64":
+        raise WnchlError("a fixed-point export has a float32 interface: drop --dtype float64")
+    if args.activation_dtype != "float" and not fixed and not args.target:
+        raise WnchlError(
+            "--activation-dtype with float arithmetic applies to a --target run; add "
+            "--target host to check a quantised export on this machine"
+        )
     if args.target:
         return _run_target(args, policy)
-    dtypes = ["float32", "float64"] if args.dtype == "float32" else ["float64"]
+    # fixed point: one integer export, judged bit for bit (no float64 twin to gate)
+    dtypes = ["float32", "float64"] if args.dtype == "float32" and not fixed else [args.dtype]
     reports = _verify_host(args, policy, dtypes)
     if args.json != "-":
         for rep in reports:
@@ -113,7 +144,7 @@ def _verify_host(args: argparse.Namespace, policy: Policy, dtypes: list[str]) ->
     if steps is None and task is not None:
         steps = make_task(task).max_steps
     total = len(dtypes) * 2 * args.episodes * (steps or 1)
-    desc = f"verify {'+'.join(dtypes)}"
+    desc = f"verify {'+'.join(dtypes)}" if args.arithmetic != "fixed" else "verify fixed"
     with Progress(total, desc=desc, unit="step", mode=args.progress) as bar:
         return [
             verify(
@@ -126,6 +157,8 @@ def _verify_host(args: argparse.Namespace, policy: Policy, dtypes: list[str]) ->
                 model=args.model,
                 mw=args.mw,
                 name=args.name,
+                arithmetic=args.arithmetic,
+                activation_dtype=args.activation_dtype,
                 progress=bar,
             )
             for dt in dtypes
@@ -133,7 +166,7 @@ def _verify_host(args: argparse.Namespace, policy: Policy, dtypes: list[str]) ->
 
 
 def _run_target(args: argparse.Namespace, policy: Policy) -> int:
-    from wnchl.checks.on_target import record_observations, verify_on_target
+    from wnchl.checks.on_target import record_episode, verify_live, verify_on_target
     from wnchl.export import to_cmodel
     from wnchl.targets import get_target, replay_steps
 
@@ -144,21 +177,42 @@ def _run_target(args: argparse.Namespace, policy: Policy) -> int:
     task = args.task or getattr(policy, "task", None)
     if task is None:
         raise WnchlError("no task given and the policy names none (use --task)")
-    cm = to_cmodel(policy, name=args.name, dtype=dtype, activation_dtype=args.activation_dtype)
-    wanted = args.max_steps or 200
-    steps = replay_steps(cm, target, wanted)
-    if steps < wanted:
-        print(f"note: {target.name}'s flash holds {steps} of {wanted} recorded steps")
-    obs = record_observations(policy, task, steps=steps, seed=args.seed)
-    chk = verify_on_target(
-        policy,
-        target,
-        observations=obs,
-        name=args.name,
-        dtype=dtype,
-        activation_dtype=args.activation_dtype,
-        rec_source=f"{task}, seed {args.seed}",
-    )
+    adt, arith = args.activation_dtype, args.arithmetic
+    if args.live:
+        chk = verify_live(
+            policy,
+            target,
+            task,
+            episodes=args.episodes,
+            seed=args.seed,
+            max_steps=args.max_steps,
+            name=args.name,
+            dtype=dtype,
+            activation_dtype=adt,
+            arithmetic=arith,
+        )
+    else:
+        cm = to_cmodel(policy, name=args.name, dtype=dtype, activation_dtype=adt, arithmetic=arith)
+        wanted = args.max_steps or 200
+        steps = replay_steps(cm, target, wanted)
+        if steps < wanted:
+            print(f"note: {target.name}'s flash holds {steps} of {wanted} recorded steps")
+        obs, fit, n = record_episode(
+            policy, task, steps=steps, seed=args.seed, activation_dtype=adt, arithmetic=arith
+        )
+        chk = verify_on_target(
+            policy,
+            target,
+            observations=obs,
+            name=args.name,
+            dtype=dtype,
+            activation_dtype=adt,
+            rec_source=f"{task}, seed {args.seed}",
+            arithmetic=arith,
+            seed=args.seed,
+            fitness_python=fit,
+            steps_python=n,
+        )
     if args.json != "-":
         print(chk.to_text())
     if args.json:
