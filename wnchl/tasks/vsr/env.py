@@ -21,10 +21,11 @@ import pymunk
 from pymunk._chipmunk_cffi import lib as _cp
 
 from wnchl.errors import WnchlError
+from wnchl.tasks.vsr import ccd as _ccd
 from wnchl.tasks.vsr.robot import RobotSpec
-from wnchl.tasks.vsr.sensors import COL_POS, SensorBank
+from wnchl.tasks.vsr.sensors import COL_ANGLE, COL_POS, COL_VEL, COL_W, SensorBank
 from wnchl.tasks.vsr.springs import SpringFieldWriter
-from wnchl.tasks.vsr.terrain import Terrain, parse_terrain
+from wnchl.tasks.vsr.terrain import GROUND_DEPTH, Terrain, parse_terrain
 from wnchl.tasks.vsr.voxel import (
     DAMPING_PER_S,
     ELASTICITY,
@@ -45,6 +46,7 @@ ITERATIONS = 10  # solver iterations per physics step (dyn4j: 10 velocity + 10 p
 GRAVITY = -9.8  # m/s², dyn4j's default
 COLLISION_SLOP = 0.005  # m of overlap allowed: dyn4j's linear tolerance
 COLLISION_BIAS = (1.0 - 0.2) ** 60  # overlap left after 1 s: 20 % per step (dyn4j's baumgarte)
+CCD = True  # dyn4j's continuous collision detection after each step (ccd.py)
 PLACE_X = 11.0  # robot's left edge (m)
 PLACE_GAP = 1.0  # initial gap between the robot and the ground (m)
 TRAIN = "train"
@@ -153,11 +155,28 @@ class VSREnv:
         space.add(*quads)
         built = build_robot(space, self.robot, self._placement(terrain), DT / SUBSTEPS)
         self.sensors.attach(space, built)
+        self._ccd = None
+        if CCD:
+            self._ccd = _ccd.RobotCCD(
+                _ccd.ground_quads(xs, ys, GROUND_DEPTH),
+                built.corner_body.tolist(),
+                built.corner_centre.tolist(),
+                [tuple(b.center_of_gravity) for b in built.bodies],
+                [b.mass for b in built.bodies],
+                [b.moment for b in built.bodies],
+                DT,
+            )
+            self._quad_index = {q: k for k, q in enumerate(quads)}
+            self._square_index = {
+                built.corner_shapes[i][c]: 4 * i + k
+                for i in range(len(built.corner_shapes))
+                for k, c in enumerate(_ccd.JAVA_CORNERS)
+            }
         space.on_collision(
             ROBOT_COLLISION,
             GROUND_COLLISION,
-            begin=self.sensors.on_begin,
-            separate=self.sensors.on_separate,
+            begin=self._on_begin,
+            separate=self._on_separate,
         )
         self.space, self.built, self.terrain = space, built, terrain
         self._writer = SpringFieldWriter(built.springs, fast=self.fast_springs)
@@ -168,6 +187,46 @@ class VSREnv:
         self._rest_rows = self._fields[0].reshape(self.robot.n_voxels, -1)
         self._rest_rows[:] = self._rest
         space.step(0.0)  # pymunk's own first-step checks (masses, moments); advances nothing
+
+    def _on_begin(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
+        self.sensors.on_begin(arbiter, space, data)
+        if self._ccd is not None:
+            a, b = arbiter.shapes
+            sq = self._square_index.get(a, self._square_index.get(b))
+            q = self._quad_index.get(b, self._quad_index.get(a))
+            if sq is not None and q is not None:
+                self._ccd.contact(sq, q, 1)
+
+    def _on_separate(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
+        self.sensors.on_separate(arbiter, space, data)
+        if self._ccd is not None:
+            a, b = arbiter.shapes
+            sq = self._square_index.get(a, self._square_index.get(b))
+            q = self._quad_index.get(b, self._quad_index.get(a))
+            if sq is not None and q is not None:
+                self._ccd.contact(sq, q, -1)
+
+    def _toi(self) -> None:
+        """dyn4j's continuous collision pass after the step (``ccd.py``)."""
+        s = self.sensors
+        s.predict()
+        cs = s._cs
+        rows = cs[:, [COL_ANGLE, COL_POS, COL_POS + 1, COL_VEL, COL_VEL + 1, COL_W]]
+        events = self._ccd.events(rows if self._ccd._kernel is not None else rows.tolist())
+        if not events:
+            return
+        moves: dict[int, list[float]] = {}
+        for sq, t1, new in events:
+            body, dx, dy, dth = self._ccd.share(sq, t1, new, rows.tolist())
+            m = moves.setdefault(body, [0.0, 0.0, 0.0])
+            m[0] += dx
+            m[1] += dy
+            m[2] += dth
+        for body, (dx, dy, dth) in moves.items():
+            b = self.built.bodies[body]
+            b.angle = b.angle + dth  # about the centre of gravity
+            px, py = b.position
+            b.position = (px + dx, py + dy)
 
     def _placement(self, terrain: Terrain) -> tuple[float, float]:
         """Bottom-left corner: left edge at x = 11 m, lowest voxel 1 m above the ground.
@@ -196,6 +255,8 @@ class VSREnv:
         self.sensors.predict()
         self._update_springs()
         self._advance()
+        if self._ccd is not None:
+            self._toi()
         obs = self.sensors.sense()
         self._x = self.sensors.x_sum() * self._inv_n
         return obs, self._info(terrain=self.terrain.name)
@@ -248,6 +309,8 @@ class VSREnv:
         self._update_springs()
         x_before = self._x
         self._advance()
+        if self._ccd is not None:
+            self._toi()
         self._steps += 1
         obs = self.sensors.sense()
         x = self.sensors.x_sum() * self._inv_n

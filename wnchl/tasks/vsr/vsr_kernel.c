@@ -1,0 +1,374 @@
+/* VSR per-step kernel: the same operations, in the same order, as the Python/numpy
+ * reference in ccd.py, springs.py and sensors.py (compiled with -ffp-contract=off, so
+ * no fused multiply-add: the results are bitwise those of the reference).
+ *
+ * Part 1: dyn4j 3.3.0's continuous collision detection for corner squares against
+ * static ground quads (see ccd.py for what it does and why).
+ */
+#include <math.h>
+#include <stddef.h>
+
+#define VSR_E 1.1102230246251565e-16          /* dyn4j Epsilon.E */
+#define VSR_GJK_EPS 1.0536712127723509e-08    /* sqrt(E) */
+#define VSR_CA_EPS 4.806217383937352e-06      /* cbrt(E), as Java computes it */
+#define VSR_MAX_ITER 30
+#define VSR_LINEAR_TOLERANCE 0.005
+#define VSR_MAX_LINEAR_CORRECTION 0.2
+#define VSR_PI 3.141592653589793
+#define VSR_TWO_PI 6.283185307179586
+
+typedef struct { double m00, m01, m10, m11, x, y; } tf_t;
+typedef struct { double px, py, s1x, s1y, s2x, s2y; } msp_t; /* Minkowski point + supports */
+typedef struct { double dist, nx, ny, p1x, p1y, p2x, p2y; } sep_t;
+
+static void closest_on_segment(double ax, double ay, double bx, double by, double *ox, double *oy)
+{
+    double px = 0.0 - ax, py = 0.0 - ay;
+    double lx = bx - ax, ly = by - ay;
+    double ab2 = lx * lx + ly * ly;
+    double ap_ab = px * lx + py * ly;
+    double t;
+    if (ab2 <= VSR_E) {
+        *ox = ax;
+        *oy = ay;
+        return;
+    }
+    t = ap_ab / ab2;
+    t = t < 0.0 ? 0.0 : (t > 1.0 ? 1.0 : t);
+    *ox = lx * t + ax;
+    *oy = ly * t + ay;
+}
+
+static void farthest(const double *v, int nv, const tf_t *t, double dx, double dy,
+                     double *ox, double *oy)
+{
+    double lx = t->m00 * dx + t->m10 * dy;
+    double ly = t->m01 * dx + t->m11 * dy;
+    double vx = v[0], vy = v[1];
+    double best = lx * vx + ly * vy;
+    int i;
+    for (i = 1; i < nv; i++) {
+        double p = lx * v[2 * i] + ly * v[2 * i + 1];
+        if (p > best) {
+            vx = v[2 * i];
+            vy = v[2 * i + 1];
+            best = p;
+        }
+    }
+    *ox = t->m00 * vx + t->m01 * vy + t->x;
+    *oy = t->m10 * vx + t->m11 * vy + t->y;
+}
+
+static msp_t support(const double *v1, int n1, const tf_t *t1, const double *v2, int n2,
+                     const tf_t *t2, double dx, double dy)
+{
+    msp_t m;
+    farthest(v1, n1, t1, dx, dy, &m.s1x, &m.s1y);
+    farthest(v2, n2, t2, -dx, -dy, &m.s2x, &m.s2y);
+    m.px = m.s1x - m.s2x;
+    m.py = m.s1y - m.s2y;
+    return m;
+}
+
+static void closest_points(const msp_t *a, const msp_t *b, sep_t *s)
+{
+    double lx = b->px - a->px, ly = b->py - a->py;
+    double ll, l1, l2;
+    if (fabs(lx) <= VSR_E && fabs(ly) <= VSR_E) {
+        s->p1x = a->s1x; s->p1y = a->s1y; s->p2x = a->s2x; s->p2y = a->s2y;
+        return;
+    }
+    ll = lx * lx + ly * ly;
+    l2 = -(lx * a->px + ly * a->py) / ll;
+    l1 = 1 - l2;
+    if (l1 < 0) {
+        s->p1x = b->s1x; s->p1y = b->s1y; s->p2x = b->s2x; s->p2y = b->s2y;
+    } else if (l2 < 0) {
+        s->p1x = a->s1x; s->p1y = a->s1y; s->p2x = a->s2x; s->p2y = a->s2y;
+    } else {
+        s->p1x = a->s1x * l1 + b->s1x * l2;
+        s->p1y = a->s1y * l1 + b->s1y * l2;
+        s->p2x = a->s2x * l1 + b->s2x * l2;
+        s->p2y = a->s2y * l1 + b->s2y * l2;
+    }
+}
+
+/* Vector2.normalize: returns the length; leaves (x, y) alone if it is ~0. */
+static double normalize(double *x, double *y)
+{
+    double m = sqrt(*x * *x + *y * *y), k;
+    if (m <= VSR_E) return 0.0;
+    k = 1.0 / m;
+    *x = *x * k;
+    *y = *y * k;
+    return m;
+}
+
+/* Gjk.distance: 0 if the shapes overlap, else 1 with the separation in s. */
+static int gjk_distance(const double *v1, int n1, const double *c1, const tf_t *t1,
+                        const double *v2, int n2, const double *c2, const tf_t *t2, sep_t *s)
+{
+    double c1x = t1->m00 * c1[0] + t1->m01 * c1[1] + t1->x;
+    double c1y = t1->m10 * c1[0] + t1->m11 * c1[1] + t1->y;
+    double c2x = t2->m00 * c2[0] + t2->m01 * c2[1] + t2->x;
+    double c2y = t2->m10 * c2[0] + t2->m11 * c2[1] + t2->y;
+    double dx = c2x - c1x, dy = c2y - c1y, nx, ny;
+    msp_t a, b, c;
+    int i;
+    if (fabs(dx) <= VSR_E && fabs(dy) <= VSR_E) return 0;
+    a = support(v1, n1, t1, v2, n2, t2, dx, dy);
+    dx = -dx;
+    dy = -dy;
+    b = support(v1, n1, t1, v2, n2, t2, dx, dy);
+    closest_on_segment(b.px, b.py, a.px, a.py, &dx, &dy);
+    c = a;
+    for (i = 0; i < VSR_MAX_ITER; i++) {
+        double sa, sb, sc, projection, p1x, p1y, p2x, p2y, p1m, p2m;
+        dx = -dx;
+        dy = -dy;
+        if (dx * dx + dy * dy <= VSR_E) return 0;
+        c = support(v1, n1, t1, v2, n2, t2, dx, dy);
+        sa = a.px * b.py - a.py * b.px;
+        sb = b.px * c.py - b.py * c.px;
+        sc = c.px * a.py - c.py * a.px;
+        if (sa * sb > 0 && sa * sc > 0) return 0;
+        projection = c.px * dx + c.py * dy;
+        if ((projection - (a.px * dx + a.py * dy)) < VSR_GJK_EPS) {
+            nx = dx;
+            ny = dy;
+            normalize(&nx, &ny);
+            s->dist = -(c.px * nx + c.py * ny);
+            s->nx = nx;
+            s->ny = ny;
+            closest_points(&a, &b, s);
+            return 1;
+        }
+        closest_on_segment(a.px, a.py, c.px, c.py, &p1x, &p1y);
+        closest_on_segment(c.px, c.py, b.px, b.py, &p2x, &p2y);
+        p1m = p1x * p1x + p1y * p1y;
+        p2m = p2x * p2x + p2y * p2y;
+        if (p1m <= VSR_E) {
+            nx = dx;
+            ny = dy;
+            normalize(&nx, &ny);
+            s->dist = normalize(&p1x, &p1y);
+            s->nx = nx;
+            s->ny = ny;
+            closest_points(&a, &c, s);
+            return 1;
+        }
+        if (p2m <= VSR_E) {
+            nx = dx;
+            ny = dy;
+            normalize(&nx, &ny);
+            s->dist = normalize(&p2x, &p2y);
+            s->nx = nx;
+            s->ny = ny;
+            closest_points(&c, &b, s);
+            return 1;
+        }
+        if (p1m < p2m) {
+            b = c;
+            dx = p1x;
+            dy = p1y;
+        } else {
+            a = c;
+            dx = p2x;
+            dy = p2y;
+        }
+    }
+    nx = dx;
+    ny = dy;
+    normalize(&nx, &ny);
+    s->dist = -(c.px * nx + c.py * ny);
+    s->nx = nx;
+    s->ny = ny;
+    closest_points(&a, &b, s);
+    return 1;
+}
+
+static tf_t tf_rotate(const tf_t *t, double theta, double x, double y)
+{
+    double cs = cos(theta), sn = sin(theta);
+    double rx = x - cs * x + sn * y;
+    double ry = y - sn * x - cs * y;
+    tf_t r;
+    r.m00 = cs * t->m00 - sn * t->m10;
+    r.m01 = cs * t->m01 - sn * t->m11;
+    r.m10 = sn * t->m00 + cs * t->m10;
+    r.m11 = sn * t->m01 + cs * t->m11;
+    r.x = cs * t->x - sn * t->y + rx;
+    r.y = sn * t->x + cs * t->y + ry;
+    return r;
+}
+
+static tf_t lerp_motion(const tf_t *t, double dpx, double dpy, double da, double alpha)
+{
+    tf_t m = *t;
+    m.x = m.x + dpx * alpha;
+    m.y = m.y + dpy * alpha;
+    return tf_rotate(&m, da * alpha, m.x, m.y);
+}
+
+/* ConservativeAdvancement.getTimeOfImpact against a static shape: 0 = no impact. */
+static int time_of_impact(const double *v1, int n1, const double *c1, double r1, const tf_t *t1,
+                          double dpx, double dpy, double da, const double *v2, int n2,
+                          const double *c2, const tf_t *t2, double l_max, double *t_out,
+                          sep_t *sep)
+{
+    double d, nx, ny, rvx, rvy, rvl, amax, lo, l0, drel;
+    int it = 0;
+    sep_t s;
+    tf_t moved;
+    if (!gjk_distance(v1, n1, c1, t1, v2, n2, c2, t2, sep)) return 0;
+    d = sep->dist;
+    if (d < VSR_CA_EPS) {
+        *t_out = 0.0;
+        return 1;
+    }
+    nx = sep->nx;
+    ny = sep->ny;
+    rvx = dpx - 0.0;
+    rvy = dpy - 0.0;
+    rvl = sqrt(rvx * rvx + rvy * rvy);
+    amax = r1 * fabs(da) + 0.0;
+    if (rvl + amax == 0.0) return 0;
+    lo = 0.0;
+    l0 = lo;
+    while (d > VSR_CA_EPS && it < VSR_MAX_ITER) {
+        drel = (rvx * nx + rvy * ny) + amax;
+        if (drel <= VSR_E) return 0;
+        lo += d / drel;
+        if (lo < 0.0 || lo > l_max) return 0;
+        if (lo <= l0) break;
+        l0 = lo;
+        it++;
+        moved = lerp_motion(t1, dpx, dpy, da, lo);
+        if (!gjk_distance(v1, n1, c1, &moved, v2, n2, c2, t2, &s)) {
+            lo -= 0.5 * VSR_CA_EPS / drel;
+            moved = lerp_motion(t1, dpx, dpy, da, lo);
+            if (gjk_distance(v1, n1, c1, &moved, v2, n2, c2, t2, &s)) *sep = s;
+            break;
+        }
+        *sep = s;
+        nx = sep->nx;
+        ny = sep->ny;
+        d = sep->dist;
+    }
+    *t_out = lo;
+    return 1;
+}
+
+static tf_t lerp_transform(const tf_t *t0, const tf_t *t1, double alpha)
+{
+    double a1 = 1.0 - alpha;
+    double x = a1 * t0->x + alpha * t1->x;
+    double y = a1 * t0->y + alpha * t1->y;
+    double rs = atan2(t0->m10, t0->m00);
+    double re = atan2(t1->m10, t1->m00);
+    double diff = re - rs, a, cs, sn;
+    tf_t r;
+    if (diff < -VSR_PI) diff += VSR_TWO_PI;
+    if (diff > VSR_PI) diff -= VSR_TWO_PI;
+    a = diff * alpha + rs;
+    cs = cos(a);
+    sn = sin(a);
+    r.m00 = cs * 1.0 - sn * 0.0;
+    r.m01 = cs * 0.0 - sn * 1.0;
+    r.m10 = sn * 1.0 + cs * 0.0;
+    r.m11 = sn * 0.0 + cs * 1.0;
+    r.x = x;
+    r.y = y;
+    return r;
+}
+
+static tf_t solve_toi(const tf_t *t, double inv_m, double inv_i, const sep_t *s)
+{
+    double c1x = t->x, c1y = t->y;
+    double r1x = s->p1x - c1x, r1y = s->p1y - c1y;
+    double cval = s->dist - VSR_LINEAR_TOLERANCE;
+    double rn1, k, impulse, jx, jy;
+    tf_t moved = *t;
+    cval = cval < -VSR_MAX_LINEAR_CORRECTION ? -VSR_MAX_LINEAR_CORRECTION : (cval < 0.0 ? cval : 0.0);
+    rn1 = r1x * s->ny - r1y * s->nx;
+    k = inv_m + 0.0 + inv_i * rn1 * rn1 + 0.0;
+    impulse = k > 0.0 ? -cval / k : 0.0;
+    jx = s->nx * impulse;
+    jy = s->ny * impulse;
+    moved.x = t->x + jx * inv_m;
+    moved.y = t->y + jy * inv_m;
+    return tf_rotate(&moved, inv_i * (r1x * jy - r1y * jx), c1x, c1y);
+}
+
+/* World.solveTOI over the corner squares. Per square: its row in `rows` (angle, origin x,
+ * y, cog vx, vy, omega of its body), its body, its centre's offset from the body origin;
+ * per body its cog (body coordinates). Per quad: 8 local vertex coordinates, centre (2),
+ * radius, translation (x, y): 13 values. touch[s * n_quads + q] != 0: square s touches
+ * quad q. Writes per event: square, t1 (6), new transform (6) = 13 values; returns the
+ * number of events (at most max_events). */
+int vsr_toi(const double *rows, int n_squares, const int *sq_row, const int *sq_body,
+            const double *sq_off, const double *cog, double h, double sq_half, double sq_radius,
+            double inv_m, double inv_i, int n_quads, const double *quads,
+            const unsigned char *touch, double *out, int max_events)
+{
+    double sv[8];
+    const double zero[2] = {0.0, 0.0};
+    int s, q, n_out = 0;
+    sv[0] = -sq_half; sv[1] = -sq_half; sv[2] = sq_half; sv[3] = -sq_half;
+    sv[4] = sq_half; sv[5] = sq_half; sv[6] = -sq_half; sv[7] = sq_half;
+    for (s = 0; s < n_squares; s++) {
+        const double *row = rows + 6 * sq_row[s];
+        int body = sq_body[s];
+        double a = row[0], x = row[1], y = row[2], vx = row[3], vy = row[4], w = row[5];
+        double ox = sq_off[2 * s], oy = sq_off[2 * s + 1];
+        double cs = cos(a), sn = sin(a);
+        double cx = x + (cs * ox - sn * oy);
+        double cy = y + (sn * ox + cs * oy);
+        double gx = cog[2 * body], gy = cog[2 * body + 1];
+        double rx = cx - (x + (cs * gx - sn * gy));
+        double ry = cy - (y + (sn * gx + cs * gy));
+        double sx = vx - w * ry, sy = vy + w * rx;
+        double a1 = a + h * w, c1, s1, lo_x, hi_x, lo_y, hi_y, t2 = 1.0;
+        tf_t t0, t1;
+        sep_t best_sep;
+        int found = 0;
+        t0.m00 = cs; t0.m01 = -sn; t0.m10 = sn; t0.m11 = cs; t0.x = cx; t0.y = cy;
+        c1 = cos(a1);
+        s1 = sin(a1);
+        t1.m00 = c1; t1.m01 = -s1; t1.m10 = s1; t1.m11 = c1;
+        t1.x = cx + h * sx;
+        t1.y = cy + h * sy;
+        lo_x = (t0.x < t1.x ? t0.x : t1.x) - sq_radius;
+        hi_x = (t0.x > t1.x ? t0.x : t1.x) + sq_radius;
+        lo_y = (t0.y < t1.y ? t0.y : t1.y) - sq_radius;
+        hi_y = (t0.y > t1.y ? t0.y : t1.y) + sq_radius;
+        for (q = 0; q < n_quads; q++) {
+            const double *qd = quads + 13 * q;
+            tf_t tq;
+            double gqx, gqy, rad = qd[10], t;
+            sep_t sep;
+            if (touch[(size_t)s * (size_t)n_quads + (size_t)q]) continue;
+            tq.m00 = 1.0; tq.m01 = 0.0; tq.m10 = 0.0; tq.m11 = 1.0; tq.x = qd[11]; tq.y = qd[12];
+            gqx = tq.m00 * qd[8] + tq.m01 * qd[9] + tq.x;
+            gqy = tq.m10 * qd[8] + tq.m11 * qd[9] + tq.y;
+            if (lo_x > gqx + rad || hi_x < gqx - rad || lo_y > gqy + rad || hi_y < gqy - rad)
+                continue;
+            if (time_of_impact(sv, 4, zero, sq_radius, &t0, sx * h, sy * h, w * h, qd, 4,
+                               qd + 8, &tq, t2, &t, &sep) && t < t2) {
+                t2 = t;
+                best_sep = sep;
+                found = 1;
+            }
+        }
+        if (found && n_out < max_events) {
+            tf_t moved = lerp_transform(&t0, &t1, t2);
+            tf_t nw = solve_toi(&moved, inv_m, inv_i, &best_sep);
+            double *o = out + 13 * n_out;
+            o[0] = (double)s;
+            o[1] = t1.m00; o[2] = t1.m01; o[3] = t1.m10; o[4] = t1.m11; o[5] = t1.x; o[6] = t1.y;
+            o[7] = nw.m00; o[8] = nw.m01; o[9] = nw.m10; o[10] = nw.m11; o[11] = nw.x; o[12] = nw.y;
+            n_out++;
+        }
+    }
+    return n_out;
+}
