@@ -30,8 +30,6 @@ MIN_MASS_DISTANCE = MASS_SIDE  # adjacent corner-mass centres never closer than 
 FRICTION = math.sqrt(10.0)
 GROUND_FRICTION = math.sqrt(0.2)
 ELASTICITY = math.sqrt(0.1)  # restitution 0.1 for every pair (dyn4j: max of 0.1 and 0)
-WELDS = "rigid"
-WELD_ERROR_BIAS = (1.0 - 0.1) ** 60
 DAMPING_PER_S = 0.1  # linear and angular velocity damping (1/s)
 
 # Corner order inside a voxel: counter-clockwise from bottom-left (for the shoelace area).
@@ -155,14 +153,12 @@ def build_robot(
     ox, oy = origin
     n = robot.n_voxels
     # Lattice vertices used by some voxel, in a fixed order (determinism).
-    verts: dict[tuple, int] = {}
-    for i, (x, y) in enumerate(robot.voxels):
-        for c, (dx, dy) in enumerate(_CORNER_OFFSET):
-            key = (x + dx, y + dy) if WELDS == "rigid" else (x + dx, y + dy, i)
-            verts.setdefault(key, len(verts))
+    verts: dict[tuple[int, int], int] = {}
+    for x, y in robot.voxels:
+        for dx, dy in _CORNER_OFFSET:
+            verts.setdefault((x + dx, y + dy), len(verts))
     bodies = []
-    for key in verts:
-        vx, vy = key[:2]
+    for vx, vy in verts:
         b = pymunk.Body()
         b.position = (ox + vx * SIDE, oy + vy * SIDE)
         bodies.append(b)
@@ -173,7 +169,7 @@ def build_robot(
     for i, (x, y) in enumerate(robot.voxels):
         shapes = []
         for c, (dx, dy) in enumerate(_CORNER_OFFSET):
-            bi = verts[(x + dx, y + dy) if WELDS == "rigid" else (x + dx, y + dy, i)]
+            bi = verts[(x + dx, y + dy)]
             corner_body[i, c] = bi
             x0, y0, x1, y1 = _corner_square(c, SIDE)
             # Local coordinates relative to the body origin = this lattice vertex.
@@ -235,29 +231,6 @@ def build_robot(
                     math.inf,
                 )
             )
-    if WELDS != "rigid":
-        index = {v: i for i, v in enumerate(robot.voxels)}
-        # Java's Robot.assemble order: gx outer, gy inner; anchor at body1's centre.
-        for x in range(robot.width):
-            for y in range(robot.height):
-                i = index.get((x, y))
-                if i is None:
-                    continue
-                pairs = []
-                if (x - 1, y) in index:
-                    j = index[(x - 1, y)]
-                    pairs += [(corner_body[i, TL], corner_body[j, TR], (i, TL)), (corner_body[i, BL], corner_body[j, BR], (i, BL))]
-                if (x, y - 1) in index:
-                    j = index[(x, y - 1)]
-                    pairs += [(corner_body[i, BL], corner_body[j, TL], (i, BL)), (corner_body[i, BR], corner_body[j, TR], (i, BR))]
-                for b1, b2, (vi, vc) in pairs:
-                    ba, bb = bodies[b1], bodies[b2]
-                    anchor = ba.local_to_world(tuple(corner_centre[vi, vc]))
-                    pj = pymunk.PivotJoint(ba, bb, anchor)
-                    gj = pymunk.GearJoint(ba, bb, 0.0, 1.0)
-                    for jt in (pj, gj):
-                        jt.error_bias = WELD_ERROR_BIAS
-                    joints += [pj, gj]
     for c in springs + joints:
         c.collide_bodies = False
     space.add(*springs, *joints)
