@@ -22,7 +22,7 @@ This module is a literal port (same operations in the same order, no fused
 multiply-add) of ``Gjk.distance``, ``ConservativeAdvancement.getTimeOfImpact``,
 ``Transform.lerp`` / ``rotate``, ``TimeOfImpactSolver.solve`` and the loop of
 ``World.solveTOI``, for one rectangle against static convex polygons. The same
-code, in C, is in ``ccd.c`` (``wnchl.tasks.vsr.kernel``); this Python version is
+code, in C, is in ``vsr_kernel.c`` (``wnchl.tasks.vsr.kernel``); this Python version is
 the reference and the fallback, and the tests check that both give the same bits.
 """
 
@@ -269,7 +269,14 @@ def lerp_transform(t0: tuple, t1: tuple, alpha: float) -> tuple:
     a = diff * alpha + rs
     cos, sin = math.cos(a), math.sin(a)
     # identity().rotate(a).translate(x, y)
-    return (cos * 1.0 - sin * 0.0, cos * 0.0 - sin * 1.0, sin * 1.0 + cos * 0.0, sin * 0.0 + cos * 1.0, x, y)
+    return (
+        cos * 1.0 - sin * 0.0,
+        cos * 0.0 - sin * 1.0,
+        sin * 1.0 + cos * 0.0,
+        sin * 0.0 + cos * 1.0,
+        x,
+        y,
+    )
 
 
 def solve_toi(tx: tuple, inv_m: float, inv_i: float, toi: tuple) -> tuple:
@@ -466,11 +473,21 @@ class RobotCCD:
         out = self._out
         p = ffi.from_buffer
         n = lib.vsr_toi(
-            ffi.cast("double *", p(rows)), len(self.squares), ffi.cast("int *", p(sq_row)),
-            ffi.cast("int *", p(sq_body)), ffi.cast("double *", p(sq_off)),
-            ffi.cast("double *", p(cog)), self.h, _H, SQUARE_RADIUS, SQUARE_INV_M, SQUARE_INV_I,
-            len(self.quads), ffi.cast("double *", p(quads)),
-            ffi.cast("unsigned char *", p(self.touching)), ffi.cast("double *", p(out)),
+            ffi.cast("double *", p(rows)),
+            len(self.squares),
+            ffi.cast("int *", p(sq_row)),
+            ffi.cast("int *", p(sq_body)),
+            ffi.cast("double *", p(sq_off)),
+            ffi.cast("double *", p(cog)),
+            self.h,
+            _H,
+            SQUARE_RADIUS,
+            SQUARE_INV_M,
+            SQUARE_INV_I,
+            len(self.quads),
+            ffi.cast("double *", p(quads)),
+            ffi.cast("unsigned char *", p(self.touching)),
+            ffi.cast("double *", p(out)),
             len(self.squares),
         )
         return [(int(o[0]), tuple(o[1:7].tolist()), tuple(o[7:13].tolist())) for o in out[:n]]

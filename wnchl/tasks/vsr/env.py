@@ -22,8 +22,9 @@ from pymunk._chipmunk_cffi import lib as _cp
 
 from wnchl.errors import WnchlError
 from wnchl.tasks.vsr import ccd as _ccd
+from wnchl.tasks.vsr import kernel
 from wnchl.tasks.vsr.robot import RobotSpec
-from wnchl.tasks.vsr.sensors import COL_ANGLE, COL_POS, COL_VEL, COL_W, SensorBank
+from wnchl.tasks.vsr.sensors import COL_POS, SensorBank
 from wnchl.tasks.vsr.springs import SpringFieldWriter
 from wnchl.tasks.vsr.terrain import GROUND_DEPTH, Terrain, parse_terrain
 from wnchl.tasks.vsr.voxel import (
@@ -82,6 +83,7 @@ class VSREnv:
 
     metadata = {"dt": DT}
     fast_springs = True  # False: set spring fields through pymunk (reference path, tests)
+    use_kernel = True  # False: the numpy reference instead of the compiled kernel (tests)
 
     def __init__(
         self,
@@ -165,6 +167,7 @@ class VSREnv:
                 [b.mass for b in built.bodies],
                 [b.moment for b in built.bodies],
                 DT,
+                use_kernel=self.use_kernel,
             )
             self._quad_index = {q: k for k, q in enumerate(quads)}
             self._square_index = {
@@ -187,6 +190,12 @@ class VSREnv:
         self._rest_rows = self._fields[0].reshape(self.robot.n_voxels, -1)
         self._rest_rows[:] = self._rest
         space.step(0.0)  # pymunk's own first-step checks (masses, moments); advances nothing
+        # The compiled per-step kernel (same bits as the numpy reference), when there is one.
+        self._kernel = None
+        kern = kernel.load() if self.use_kernel and self._writer.fast else None
+        if kern is not None:
+            self._kernel = kernel.StepKernel(kern, self.sensors, self._soft, self._writer, self)
+        self.sensors.kernel = self._kernel
 
     def _on_begin(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
         self.sensors.on_begin(arbiter, space, data)
@@ -206,15 +215,12 @@ class VSREnv:
             if sq is not None and q is not None:
                 self._ccd.contact(sq, q, -1)
 
-    def _toi(self) -> None:
-        """dyn4j's continuous collision pass after the step (``ccd.py``)."""
-        s = self.sensors
-        s.predict()
-        cs = s._cs
-        rows = cs[:, [COL_ANGLE, COL_POS, COL_POS + 1, COL_VEL, COL_VEL + 1, COL_W]]
+    def _toi(self) -> bool:
+        """dyn4j's TOI pass on the state just predicted; True if it moved a body."""
+        rows = self.sensors._cs
         events = self._ccd.events(rows if self._ccd._kernel is not None else rows.tolist())
         if not events:
-            return
+            return False
         moves: dict[int, list[float]] = {}
         for sq, t1, new in events:
             body, dx, dy, dth = self._ccd.share(sq, t1, new, rows.tolist())
@@ -227,6 +233,7 @@ class VSREnv:
             b.angle = b.angle + dth  # about the centre of gravity
             px, py = b.position
             b.position = (px + dx, py + dy)
+        return True
 
     def _placement(self, terrain: Terrain) -> tuple[float, float]:
         """Bottom-left corner: left edge at x = 11 m, lowest voxel 1 m above the ground.
@@ -253,11 +260,13 @@ class VSREnv:
         self.action = np.zeros(self.robot.n_voxels)
         self._x0 = float(self.sensors.read_state()[:, COL_POS][self.built.corner_body].mean())
         self.sensors.predict()
-        self._update_springs()
+        if self._kernel is not None:
+            self._kernel.rest(self.action)
+            self._kernel.springs()
+        else:
+            self._update_springs()
         self._advance()
-        if self._ccd is not None:
-            self._toi()
-        obs = self.sensors.sense()
+        obs = self._after_step()
         self._x = self.sensors.x_sum() * self._inv_n
         return obs, self._info(terrain=self.terrain.name)
 
@@ -266,6 +275,14 @@ class VSREnv:
         s = self.sensors
         self._soft.parameters(s.corner_rot, s.corner_origin, self._fields[1:])
         self._writer.write(self._fields)
+
+    def _after_step(self) -> np.ndarray:
+        """dyn4j's continuous collision pass, then sense (with the kernel: and the springs)."""
+        s = self.sensors
+        s.predict()
+        if self._ccd is not None and self._toi():
+            s.predict()
+        return s.sense(predicted=True)
 
     def _advance(self) -> None:
         h = DT / SUBSTEPS
@@ -298,21 +315,18 @@ class VSREnv:
         if not math.isfinite(np.add.reduce(a)):
             a = np.nan_to_num(a, nan=0.0)
         self.action = a
-        # rest − (rest − min)·f⁺ − (max − rest)·f⁻, f⁺ = max(f, 0), f⁻ = min(f, 0): one term
-        # is an exact 0, so this is rest − (rest − min)·f or rest + (max − rest)·(−f).
-        pm = self._pm
-        np.maximum(a, 0.0, out=pm[:, 0])
-        np.minimum(a, 0.0, out=pm[:, 1])
-        d = self._rest_rows
-        np.matmul(pm, self._span, out=d)
-        np.subtract(self._rest, d, out=d)
-        self._update_springs()
+        if self._kernel is not None:  # rest lengths; k and c' came with the last reading
+            self._kernel.rest(a)
+        else:
+            # rest − ((rest − min)·f⁺ + (max − rest)·f⁻), f⁺ = max(f, 0), f⁻ = min(f, 0): one
+            # term is an exact 0, so this is rest − (rest − min)·f or rest + (max − rest)·(−f).
+            fp, fm = np.maximum(a, 0.0)[:, None], np.minimum(a, 0.0)[:, None]
+            self._rest_rows[:] = self._rest - (self._span[0] * fp + self._span[1] * fm)
+            self._update_springs()
         x_before = self._x
         self._advance()
-        if self._ccd is not None:
-            self._toi()
         self._steps += 1
-        obs = self.sensors.sense()
+        obs = self._after_step()
         x = self.sensors.x_sum() * self._inv_n
         if not math.isfinite(x):  # the physics blew up: end the episode, keep the last x
             obs = np.nan_to_num(obs, nan=0.5, posinf=1.0, neginf=0.0)

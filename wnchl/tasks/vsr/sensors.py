@@ -1,15 +1,16 @@
 """Voxel sensors, vectorised over the robot: area, touch, velocity, lidar.
 
 Every control step :class:`SensorBank` reads all bodies in one C call and
-computes every voxel's ``a, t, vx, vy, l1, l2, l3`` with a few dozen numpy calls
-into preallocated buffers (numpy's per-call overhead, not arithmetic, is the
-cost at this size), then gathers the configured entries into the observation.
-All values are in [0, 1].
+computes every voxel's ``a, t, vx, vy, l1, l2, l3`` into preallocated buffers,
+then gathers the configured entries into the observation. All values are in [0, 1].
 
-Planar vectors are complex numbers: rotations are products, no trigonometry.
-The arithmetic (operations, operand order, BLAS calls) is fixed: episodes are
-chaotic, so any change of rounding would change fitness values
-(``tools/check_vsr_bitwise.py`` guards this).
+Two implementations give the same bits: the compiled kernel (``vsr_kernel.c``,
+loaded by :mod:`wnchl.tasks.vsr.kernel`) and the numpy reference here, its
+fallback when there is no C compiler. The reference fixes the operations and their
+order (plain real arithmetic, sequential sums, libm's cos / sin / exp) exactly as
+the kernel does them; episodes are chaotic, so any change of rounding changes
+fitness values (``tests/test_vsr_kernel.py`` and ``tools/check_vsr_bitwise.py``
+guard this).
 """
 
 from __future__ import annotations
@@ -20,7 +21,6 @@ import numpy as np
 import pymunk
 import pymunk.batch as pbatch
 from pymunk._chipmunk_cffi import ffi, lib
-from scipy.special import expit
 
 from wnchl.tasks.vsr.robot import SENSOR_ORDER, RobotSpec
 from wnchl.tasks.vsr.voxel import BL, BR, GROUND_CATEGORY, SIDE, TL, TR, BuiltRobot
@@ -113,24 +113,11 @@ class SensorBank:
         self._lidar_slots = (4 * n + 3 * rank[self.lidar_voxels][:, None] + np.arange(3)).ravel()
         self._f = np.ones(7 * n)
         self._pre = np.zeros(3 * n)
-        self._pre_v = self._pre[: 2 * n].view(np.complex128)  # velocity window means
-        self._pre_a = self._pre[2 * n :]
-        self._f_tanh = self._f[: 3 * n]
-        self._f_touch = self._f[3 * n : 4 * n]
-        self._f_lidar = self._f[4 * n : 4 * n + 3 * nl]
         # Ring buffers written twice (slots s and s + W) so that the last L readings
         # are always one contiguous block.
         self._touch = np.zeros((2 * TOUCH_WINDOW, n))
-        self._vel = np.zeros((2 * VELOCITY_WINDOW, n), dtype=np.complex128)
+        self._vel = np.zeros((2 * VELOCITY_WINDOW, n, 2))
         self._lengths(4096)
-        # Window means as dot products with 1/k weights, for k = 1..window readings
-        # (velocity weights stored complex: the same BLAS call without a cast per step).
-        self._touch_w = [np.full(k, 1.0 / k) for k in range(1, TOUCH_WINDOW + 1)]
-        # 0.5 + 0.5·tanh(x) = expit(2x): the 2 is folded into the weights / geometry.
-        self._vel_w = [
-            np.full(k, 2.0 / (k * VELOCITY_SCALE), dtype=np.complex128)
-            for k in range(1, VELOCITY_WINDOW + 1)
-        ]
         self._count = 0
         self._buffer = pbatch.Buffer()
         self._batch = ffi.new("pmBatchedData *")
@@ -146,53 +133,29 @@ class SensorBank:
         k = max(1, 3 * nl)
         self._ray_ab = ffi.new("cpVect[]", 2 * k)
         self._ray_info = ffi.new("cpSegmentQueryInfo[]", k)
-        ab = np.frombuffer(ffi.buffer(self._ray_ab), dtype=np.complex128)
-        self._ray_start, self._ray_end = ab[:k], ab[k:]
+        ab = np.frombuffer(ffi.buffer(self._ray_ab), dtype=np.float64).reshape(2, k, 2)
+        self._ray_start, self._ray_end = ab[0], ab[1]
         words = np.frombuffer(ffi.buffer(self._ray_info), dtype=np.float64)
         self._ray_alpha = words.reshape(k, _INFO_WORDS)[:, _ALPHA_WORD]
         self._rays = [
             (self._ray_ab[j], self._ray_ab[k + j], self._ray_info + j) for j in range(3 * nl)
         ]
-        self._lidar_voxels3 = np.repeat(self.lidar_voxels, 3)
-        self._ray_dir = np.tile(_RAY, nl)
-        self._ray_tmp = np.zeros(3 * nl, dtype=np.complex128)
-        # One linear map from the 4N corner positions to e1, e2, centre, d1, d2 (N each):
-        # bottom edge, top edge, centre, and the two diagonals (area = ½ |d1 × d2|).
-        m = np.zeros((5 * n, 4 * n))
-        for i in range(n):
-            b = 4 * i
-            m[i, [b + BR, b + BL]] = (1, -1)
-            m[n + i, [b + TR, b + TL]] = (1, -1)
-            m[2 * n + i, b : b + 4] = 0.25
-            m[3 * n + i, [b + TR, b + BL]] = (1, -1)
-            m[4 * n + i, [b + TL, b + BR]] = (1, -1)
-        m[3 * n : 4 * n] *= AREA_GAIN / (SIDE * SIDE)  # see sense(): the area, pre-scaled
-        self._geom = m.astype(np.complex128)
-        self._corner_sum = np.kron(np.eye(n), np.full((1, 4), 0.25)).astype(np.complex128)
-        # Per-step buffers (the last reading is kept in them).
-        self._cs = np.zeros((4 * n, _STRIDE))  # corner bodies' rows, BL BR TR TL per voxel
-        self._g = np.zeros(5 * n, dtype=np.complex128)
-        self._e12 = self._g[: 2 * n]
-        self._centre = self._g[2 * n : 3 * n]
-        self._centre_x = self._centre.real
-        self._d1, self._d2 = self._g[3 * n : 4 * n], self._g[4 * n :]
-        self._r12 = np.zeros(2 * n)
-        self._q12 = np.zeros(2 * n, dtype=np.complex128)
-        self._q1, self._q2 = self._q12[:n], self._q12[n:]
-        self._ru = np.zeros(n)
-        self._u = np.ones(n, dtype=np.complex128)
-        self._uc = np.ones(n, dtype=np.complex128)
-        self._tmp_n = np.zeros(n, dtype=np.complex128)
-        self._tmp_imag = self._tmp_n.imag
-        self._v = np.zeros(4 * n, dtype=np.complex128)
-        self._rot = np.zeros(4 * n, dtype=np.complex128)
-        self.corner_rot = np.ones(4 * n, dtype=np.complex128)  # e^{iθ} of each corner body
-        self.corner_origin = np.zeros(4 * n, dtype=np.complex128)  # its origin, predicted
-        # Strided views into the corner rows (the strided matmul gives the same bits).
-        self._z = self._cs[:, COL_POS : COL_POS + 2].view(np.complex128)[:, 0]
-        self._cs_vel = self._cs[:, COL_VEL : COL_VEL + 2].view(np.complex128)[:, 0]
-        self._cs_angle = self._cs[:, COL_ANGLE]
-        self._cs_w = self._cs[:, COL_W]
+        self._ray = np.stack([_RAY.real, _RAY.imag], axis=1)  # (3, 2) directions
+        # Per-step buffers (the last reading is kept in them), per corner row (BL BR TR
+        # TL per voxel) and per voxel. The complex views share their memory.
+        self._cs = np.zeros((4 * n, 6))  # angle, origin x, y, cog vx, vy, ω of its body
+        self._rot = np.zeros((4 * n, 2))  # cos, sin of its body's angle
+        self._org = np.zeros((4 * n, 2))  # its body origin, predicted (dyn4j's state)
+        self._sv = np.zeros((4 * n, 2))  # velocity of the corner square's centre
+        self._rot[:, 0] = 1.0
+        self.corner_rot = self._rot.view(np.complex128)[:, 0]
+        self.corner_origin = self._org.view(np.complex128)[:, 0]
+        self._centre = np.zeros((n, 2))
+        self._u = np.zeros((n, 2))
+        self._u[:, 0] = 1.0
+        self._pre_a = np.zeros(n)
+        self._cols = np.array([COL_ANGLE, COL_POS, COL_POS + 1, COL_VEL, COL_VEL + 1, COL_W])
+        self.kernel = None  # a kernel.StepKernel: the compiled path (same bits)
 
     def attach(self, space: pymunk.Space, built: BuiltRobot) -> None:
         """Bind to a freshly built robot and clear the windows."""
@@ -204,11 +167,12 @@ class SensorBank:
         self._batch_row = np.array([order[b] for b in built.bodies], dtype=np.intp)
         self._corner_rows = self._batch_row[built.corner_body.ravel()]
         cog = np.array([tuple(b.center_of_gravity) for b in built.bodies])
-        # i · (offset of each corner square's centre from its body's centre of gravity).
-        arm = (built.corner_centre - cog[built.corner_body]).reshape(-1, 2)
-        self._iarm = 1j * (arm[:, 0] + 1j * arm[:, 1])
-        cogs = cog[built.corner_body.ravel()]
-        self._mic = -1j * (cogs[:, 0] + 1j * cogs[:, 1])
+        # Per corner row: its body's centre of gravity, and the corner square's centre
+        # relative to it (body coordinates).
+        self._cog = np.ascontiguousarray(cog[built.corner_body.ravel()])
+        self._arm = np.ascontiguousarray(
+            (built.corner_centre - cog[built.corner_body]).reshape(-1, 2)
+        )
         # Corner row of each body (its first appearance), for the springs.
         first = {}
         for r, b in enumerate(built.corner_body.ravel().tolist()):
@@ -221,6 +185,7 @@ class SensorBank:
         self._vel[:] = 0.0
         self._f[:] = 1.0
         self._raw_ptr = None
+        self.kernel = None
 
     # Collision callbacks (robot shape vs ground): count contacts per voxel.
     def on_begin(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
@@ -267,72 +232,103 @@ class SensorBank:
         position plus h·velocity (see ``springs.py``). We sense that state, to first
         order in the rotation (error (hω)²·|cog| / 2, under 1 mm below 3 rad/s).
         """
+        raw = self._read_raw()
+        if self.kernel is not None:
+            self.kernel.predict(raw)
+            return
         cs = self._cs
-        self._read_raw().take(self._corner_rows, axis=0, out=cs, mode="clip")
-        rot, zp = self.corner_rot, self.corner_origin
-        np.multiply(1j, self._cs_angle, out=rot)
-        np.exp(rot, out=rot)
-        np.multiply(rot, self._mic, out=zp)  # origin's velocity: v_cog − iω·R·cog
-        np.multiply(zp, self._cs_w, out=zp)
-        np.add(zp, self._cs_vel, out=zp)
-        np.multiply(zp, self.h, out=zp)
-        np.add(zp, self._z, out=zp)
+        cs[:] = raw[self._corner_rows[:, None], self._cols]
+        a, x, y, vx, vy, w = cs.T
+        # cos / sin from libm, as the kernel's (numpy's may use other implementations)
+        angles = a.tolist()
+        c = np.array([math.cos(v) for v in angles])
+        sn = np.array([math.sin(v) for v in angles])
+        self._rot[:, 0], self._rot[:, 1] = c, sn
+        gx, gy = self._cog.T
+        ax, ay = self._arm.T
+        rgx, rgy = c * gx - sn * gy, sn * gx + c * gy
+        rax, ray = c * ax - sn * ay, sn * ax + c * ay
+        h = self.h
+        # origin's velocity: v_cog − iω·R·cog; the square centre's: v_cog + iω·R·arm
+        self._org[:, 0] = x + h * (vx + w * rgy)
+        self._org[:, 1] = y + h * (vy - w * rgx)
+        self._sv[:, 0] = vx - w * ray
+        self._sv[:, 1] = vy + w * rax
 
-    def sense(self) -> np.ndarray:
-        """Read the world, update the windows; return the observation (all in [0, 1])."""
-        self.predict()
-        g = self._g
-        np.matmul(self._geom, self.corner_origin, out=g)
-        tmp = self._tmp_n
-        # d1 carries 2·AREA_GAIN·½/side²: Im(conj(d1)·d2) = 2·AREA_GAIN·ar.
-        np.conjugate(self._d1, out=tmp)
-        np.multiply(tmp, self._d2, out=tmp)
-        np.subtract(self._tmp_imag, 2.0 * AREA_GAIN, out=self._pre_a)
-        # Voxel axis: mean direction of its bottom and top edges.
-        u, r12, q12, ru = self._u, self._r12, self._q12, self._ru
-        np.abs(self._e12, out=r12)
-        # Entering np.errstate costs as much as three ufunc calls: only a non-finite state
-        # (then the env ends the episode) can make these divisions warn.
-        if math.isfinite(r12 @ r12):
-            np.divide(self._e12, r12, out=q12)
-            np.add(self._q1, self._q2, out=u)
-            np.abs(u, out=ru)
-            np.divide(u, ru, out=u)
-        else:
-            with np.errstate(**_QUIET):
-                np.divide(self._e12, r12, out=q12)
-                np.add(q12[: self.n], q12[self.n :], out=u)
-                np.abs(u, out=ru)
-                np.divide(u, ru, out=u)
-        # Corner-mass centres' velocity v_cog + iω·e^{iα}·arm, mean per voxel, in its frame.
-        rot, v = self._rot, self._v
-        np.multiply(self.corner_rot, self._iarm, out=rot)
-        np.multiply(self._cs_w, rot, out=rot)
-        np.add(self._cs_vel, rot, out=v)
+    def sense(self, predicted: bool = False) -> np.ndarray:
+        """Read the world, update the windows; return the observation (all in [0, 1]).
+
+        ``predicted``: ``predict()`` has just run on the current state (skip the read).
+        """
+        if not predicted:
+            self.predict()
         k = self._count
-        np.matmul(self._corner_sum, v, out=tmp)
-        np.conjugate(u, out=self._uc)
-        sv = k % VELOCITY_WINDOW + VELOCITY_WINDOW
-        st = k % TOUCH_WINDOW + TOUCH_WINDOW
-        vel, touch = self._vel, self._touch
-        # Rows s and s + W at once (a strided (2, n) view).
-        np.multiply(tmp, self._uc, out=vel[sv - VELOCITY_WINDOW : sv + 1 : VELOCITY_WINDOW])
-        np.minimum(self._contacts, 1.0, out=touch[st - TOUCH_WINDOW : st + 1 : TOUCH_WINDOW])
         if k >= len(self._nv):
             self._lengths(2 * k)
         nv, nt = self._nv[k], self._nt[k]
-        k += 1
-        self._count = k
-        np.matmul(self._vel_w[nv - 1], vel[sv + 1 - nv : sv + 1], out=self._pre_v)
-        expit(self._pre, out=self._f_tanh)
-        np.matmul(self._touch_w[nt - 1], touch[st + 1 - nt : st + 1], out=self._f_touch)
+        self._count = k + 1
+        if self.kernel is not None:
+            self._xsum = self.kernel.sense(k, nt, nv)
+            return self._f.take(self._gather)
+        with np.errstate(invalid="ignore", divide="ignore"):  # NaN state: the env ends it
+            self._sense_reference(k, nt, nv)
+        return self._f.take(self._gather)
+
+    def _sense_reference(self, k: int, nt: int, nv: int) -> None:
+        """The numpy reference of the kernel's ``vsr_sense`` (same operations, same order)."""
+        n = self.n
+        o = self._org.reshape(n, 4, 2)
+        v = self._sv.reshape(n, 4, 2)
+        e1, e2 = o[:, BR] - o[:, BL], o[:, TR] - o[:, TL]
+        d1, d2 = o[:, TR] - o[:, BL], o[:, TL] - o[:, BR]
+        self._centre[:] = ((o[:, BL] + o[:, BR]) + (o[:, TR] + o[:, TL])) * 0.25
+        r1 = np.sqrt(e1[:, 0] * e1[:, 0] + e1[:, 1] * e1[:, 1])
+        r2 = np.sqrt(e2[:, 0] * e2[:, 0] + e2[:, 1] * e2[:, 1])
+        u = e1 / r1[:, None] + e2 / r2[:, None]  # voxel axis: mean direction of its edges
+        ru = np.sqrt(u[:, 0] * u[:, 0] + u[:, 1] * u[:, 1])
+        u = u / ru[:, None]
+        self._u[:] = u
+        vm = ((v[:, BL] + v[:, BR]) + (v[:, TR] + v[:, TL])) * 0.25
+        lx = vm[:, 0] * u[:, 0] + vm[:, 1] * u[:, 1]  # in the voxel's frame
+        ly = vm[:, 1] * u[:, 0] - vm[:, 0] * u[:, 1]
+        # area ratio = ½ |d1 × d2| / side²; the a sensor is expit(8 (ar − 1))
+        cross = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
+        self._pre_a[:] = (cross * (0.5 / (SIDE * SIDE)) - 1.0) * (2.0 * AREA_GAIN)
+        tw, vw = TOUCH_WINDOW, VELOCITY_WINDOW
+        st, sv = k % tw + tw, k % vw + vw
+        self._touch[st] = self._touch[st - tw] = np.minimum(self._contacts, 1.0)
+        self._vel[sv, :, 0] = self._vel[sv - vw, :, 0] = lx
+        self._vel[sv, :, 1] = self._vel[sv - vw, :, 1] = ly
+        # window means: plain sums from the oldest reading (cumsum is sequential)
+        vsum = np.cumsum(self._vel[sv + 1 - nv : sv + 1], axis=0)[-1]
+        tsum = np.cumsum(self._touch[st + 1 - nt : st + 1], axis=0)[-1]
+        # 0.5 + 0.5·tanh(v / 4) = expit(v / 2)
+        self._pre[: 2 * n] = (vsum / nv * (2.0 / VELOCITY_SCALE)).ravel()
+        self._pre[2 * n :] = self._pre_a
+        self._f[3 * n : 4 * n] = tsum / nt
+        self._f[: 3 * n] = [1.0 / (1.0 + math.exp(-x)) for x in self._pre.tolist()]
         if self._rays:
             self._lidar()
-        return self._f.take(self._gather)
+
+    def _lidar(self) -> None:
+        # start = voxel centre, end = start + axis · ray; alpha stays 1 on a miss.
+        lv = self.lidar_voxels
+        c = np.repeat(self._centre[lv], 3, axis=0)
+        u = np.repeat(self._u[lv], 3, axis=0)
+        r = np.tile(self._ray, (len(lv), 1))
+        self._ray_start[:] = c
+        self._ray_end[:, 0] = c[:, 0] + (u[:, 0] * r[:, 0] - u[:, 1] * r[:, 1])
+        self._ray_end[:, 1] = c[:, 1] + (u[:, 0] * r[:, 1] + u[:, 1] * r[:, 0])
+        query, space, flt = self._segq, self._space_ptr, self._flt
+        for a, b, info in self._rays:
+            query(space, a, b, 0.0, flt, info)
+        self._f[4 * self.n : 4 * self.n + len(self._rays)] = self._ray_alpha[: len(self._rays)]
 
     def x_sum(self) -> float:
         """Sum of the voxel centres' x at the last reading (the env scales it to the mean)."""
-        return float(np.add.reduce(self._centre_x))
+        if self.kernel is not None:
+            return self._xsum
+        return float(np.cumsum(self._centre[:, 0])[-1])  # sequential, as the kernel's
 
     # -- the last reading (copies), for the renderer, the fitness and the tests ----------
     @property
@@ -347,12 +343,12 @@ class SensorBank:
 
     @property
     def centres_c(self) -> np.ndarray:
-        return self._centre.copy()
+        return self._centre.view(np.complex128)[:, 0].copy()
 
     @property
     def axis(self) -> np.ndarray:
         """(N,) unit vectors (complex) of the voxels' axes."""
-        return self._u.copy()
+        return self._u.view(np.complex128)[:, 0].copy()
 
     @property
     def area_ratio(self) -> np.ndarray:
@@ -386,27 +382,17 @@ class SensorBank:
     @property
     def angles(self) -> np.ndarray:
         """(N,) voxel axis angles (rad) at the last reading."""
-        return np.angle(self._u)
+        return np.arctan2(self._u[:, 1], self._u[:, 0])
 
     def lidar_rays(self) -> list[tuple[tuple[float, float], tuple[float, float]]]:
         """(start, hit point or range end) of every lidar ray at the last reading."""
         out = []
         lv = self.lidar_voxels
         vals = self._f[self._lidar_slots].reshape(-1, 3)
+        centre, axis = self.centres_c, self.axis
         for k, i in enumerate(lv):
-            c = self._centre[i]
+            c = centre[i]
             for j in range(3):
-                e = c + self._u[i] * _RAY[j] * vals[k, j]
+                e = c + axis[i] * _RAY[j] * vals[k, j]
                 out.append(((c.real, c.imag), (e.real, e.imag)))
         return out
-
-    def _lidar(self) -> None:
-        # start = voxel centre, end = start + axis · ray; alpha stays 1 on a miss.
-        self._centre.take(self._lidar_voxels3, out=self._ray_start, mode="clip")
-        self._u.take(self._lidar_voxels3, out=self._ray_tmp, mode="clip")
-        np.multiply(self._ray_tmp, self._ray_dir, out=self._ray_tmp)
-        np.add(self._ray_start, self._ray_tmp, out=self._ray_end)
-        query, space, flt = self._segq, self._space_ptr, self._flt
-        for a, b, info in self._rays:
-            query(space, a, b, 0.0, flt, info)
-        self._f_lidar[:] = self._ray_alpha

@@ -142,67 +142,56 @@ class SoftSprings:
         self.n = s
         self.ends = ends
         w = 2.0 * math.pi * frequency
-        # Constants folded into the two inverse effective masses so that
-        #   inv_b = 1 / (m_bare ω²) = 1 / k              (stiffness = 1 / inv_b)
-        #   inv_o = C / M, C = h (2 ζ ω + h ω²) / ω²     (h (c + h k) / M = inv_o / inv_b)
-        # and the damping c' = M ln(1 + h (c + h k) / M) / h = C ln(1 + …) / (h inv_o).
-        c = h * (2.0 * damping_ratio * w + h * w * w) / (w * w)
-        scale = np.array([c, 1.0 / (w * w)])
-        self._damp_scale = c / h
-        self._flat_ends = ends.reshape(-1)
-        # Levers: anchor from the body origin, from the body's cog, from the bare square's centre.
-        self._a0 = anchors.reshape(-1)
-        lever = np.stack([anchors - cog[ends], anchors - bare_centres])  # (kind, end, S)
-        inv_i = np.stack([inv_moment[ends], np.full((2, s), 1.0 / bare_moment)])
-        inv_m = np.stack([inv_mass[ends[0]] + inv_mass[ends[1]], np.full(s, 2.0 / bare_mass)])
-        # (r × n)² with r = R·L, n = δ/|δ|: (Im(conj(L) · conj(R) n))² =
-        # (|L|² − Re(conj(L)² · conj(R)² n²)) / 2, and conj(R)² n² = conj(R² · conj(n)²),
-        # conj(n)² = conj(δ) / δ. So 1/m = Σ_ends (|L|²/2)/I + Σ 1/m_i − Re(Σ_ends K·R²·conj(n)²)
-        # with K = conj(conj(L)²)/(2 I) = L² / (2 I).
-        self._k = (lever**2 / 2.0 * inv_i) * scale[:, None, None]
-        self._c0 = ((np.abs(lever) ** 2 / 2.0 * inv_i).sum(axis=1) + inv_m) * scale[:, None]
-        # Work buffers.
-        self._rot = np.zeros(2 * s, dtype=np.complex128)
-        self._rot2 = self._rot.reshape(2, s)
-        self._p = np.zeros(2 * s, dtype=np.complex128)
-        self._delta = np.zeros(s, dtype=np.complex128)
-        self._nc2 = np.zeros(s, dtype=np.complex128)
-        self._h = np.zeros((2, 2, s), dtype=np.complex128)
-        self._hs = np.zeros((2, s), dtype=np.complex128)
-        self._inv = np.zeros((2, s))
-        self._tmp = np.zeros(s)
+        # k = m_bare ω² = ω² / inv_b, c = 2 ζ ω / inv_b, so h (c + h k) / M = hh · inv_o / inv_b
+        # and c' = M ln(1 + h (c + h k) / M) / h = log1p(hh · inv_o / inv_b) / (h · inv_o).
+        self.w2 = w * w
+        self.hh = h * (2.0 * damping_ratio * w + h * w * w)
+        self.h = h
+        self.bare_inv_m2 = 2.0 / bare_mass
+        self.bare_inv_i = 1.0 / bare_moment
+
+        # Per spring end (end-major: A of every spring, then B): anchor from the body
+        # origin, lever from the body's cog and from the bare square's centre, 1/m, 1/I.
+        def xy(z: np.ndarray) -> np.ndarray:
+            return np.ascontiguousarray(np.stack([z.real, z.imag], axis=-1))
+
+        self.anchor = xy(anchors)
+        self.lever_o = xy(anchors - cog[ends])
+        self.lever_b = xy(anchors - bare_centres)
+        self.inv_m = np.ascontiguousarray(inv_mass[ends])
+        self.inv_i = np.ascontiguousarray(inv_moment[ends])
+        self.rows = np.array(ends)
 
     def bind(self, rows: np.ndarray) -> None:
         """Map body indices to the rows of the state arrays given to ``parameters``."""
-        self._flat_ends = np.asarray(rows, dtype=np.intp)[self.ends].reshape(-1)
+        self.rows = np.asarray(rows, dtype=np.intp)[self.ends]
 
     def parameters(self, rot: np.ndarray, origin: np.ndarray, out: np.ndarray) -> None:
         """Write stiffness into ``out[0]`` and pymunk damping into ``out[1]`` (each (S,)).
 
         ``rot`` (e^{iθ}) and ``origin`` (complex): the bodies' rotations and origin
-        positions, in the rows given to ``bind``.
+        positions, in the rows given to ``bind``. The numpy reference of the kernel's
+        ``vsr_springs`` (same operations in the same order).
         """
-        rot_e, p, s = self._rot, self._p, self.n
-        rot.take(self._flat_ends, out=rot_e)
-        origin.take(self._flat_ends, out=p)
-        np.multiply(rot_e, self._a0, out=self._h.reshape(-1)[: 2 * s])
-        np.add(p, self._h.reshape(-1)[: 2 * s], out=p)  # world anchors
-        delta, nc2 = self._delta, self._nc2
-        np.subtract(p[s:], p[:s], out=delta)
-        np.conjugate(delta, out=nc2)
-        np.divide(nc2, delta, out=nc2)  # conj(n)²
-        np.square(rot_e, out=rot_e)  # R²
-        hh = self._h
-        np.multiply(self._k, self._rot2, out=hh)
-        hs = self._hs
-        np.add(hh[:, 0], hh[:, 1], out=hs)
-        np.multiply(hs, nc2, out=hs)
-        inv = self._inv
-        np.subtract(self._c0, hs.real, out=inv)
-        inv_o, inv_b = inv[0], inv[1]
-        np.divide(1.0, inv_b, out=out[0])  # k = m_bare ω²
-        t = self._tmp
-        np.divide(inv_o, inv_b, out=t)  # h (c + h k) / M
-        np.log1p(t, out=t)
-        np.divide(t, inv_o, out=t)
-        np.multiply(t, self._damp_scale, out=out[1])
+        c, sn = rot.real[self.rows], rot.imag[self.rows]  # (2, S)
+        ox, oy = origin.real[self.rows], origin.imag[self.rows]
+        ax, ay = self.anchor[..., 0], self.anchor[..., 1]
+        px = ox + (c * ax - sn * ay)  # world anchors
+        py = oy + (sn * ax + c * ay)
+        dx, dy = px[1] - px[0], py[1] - py[0]
+        length = np.sqrt(dx * dx + dy * dy)
+        nx, ny = dx / length, dy / length
+        lx, ly = self.lever_o[..., 0], self.lever_o[..., 1]
+        cro = (c * lx - sn * ly) * ny - (sn * lx + c * ly) * nx  # r × n, our bodies
+        bx, by = self.lever_b[..., 0], self.lever_b[..., 1]
+        crb = (c * bx - sn * by) * ny - (sn * bx + c * by) * nx  # the bare squares
+        inv_o = (self.inv_m[0] + self.inv_m[1]) + (
+            cro[0] * cro[0] * self.inv_i[0] + cro[1] * cro[1] * self.inv_i[1]
+        )
+        inv_b = self.bare_inv_m2 + (
+            crb[0] * crb[0] * self.bare_inv_i + crb[1] * crb[1] * self.bare_inv_i
+        )
+        x = self.hh * inv_o / inv_b
+        out[0] = self.w2 / inv_b
+        out[1] = [math.log1p(v) for v in x.tolist()]  # libm, as the kernel's
+        out[1] /= self.h * inv_o

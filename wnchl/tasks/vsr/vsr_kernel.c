@@ -7,6 +7,7 @@
  */
 #include <math.h>
 #include <stddef.h>
+#include <stdint.h>
 
 #define VSR_E 1.1102230246251565e-16          /* dyn4j Epsilon.E */
 #define VSR_GJK_EPS 1.0536712127723509e-08    /* sqrt(E) */
@@ -330,7 +331,7 @@ int vsr_toi(const double *rows, int n_squares, const int *sq_row, const int *sq_
         double sx = vx - w * ry, sy = vy + w * rx;
         double a1 = a + h * w, c1, s1, lo_x, hi_x, lo_y, hi_y, t2 = 1.0;
         tf_t t0, t1;
-        sep_t best_sep;
+        sep_t best_sep = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
         int found = 0;
         t0.m00 = cs; t0.m01 = -sn; t0.m10 = sn; t0.m11 = cs; t0.x = cx; t0.y = cy;
         c1 = cos(a1);
@@ -371,4 +372,201 @@ int vsr_toi(const double *rows, int n_squares, const int *sq_row, const int *sq_
         }
     }
     return n_out;
+}
+
+/* Part 2: sensing and the springs' per-step dyn4j parameters (sensors.py, springs.py). */
+
+typedef struct { double x, y; } vsr_vect;
+typedef struct { uintptr_t group; unsigned int categories; unsigned int mask; } vsr_filter;
+typedef struct { void *shape; vsr_vect point; vsr_vect normal; double alpha; } vsr_query_info;
+typedef void *(*vsr_query_fn)(void *space, vsr_vect a, vsr_vect b, double radius,
+                              vsr_filter filter, vsr_query_info *out);
+
+typedef struct {
+    /* sizes */
+    int n_vox, n_springs, stride, col_angle, col_pos, col_vel, col_w;
+    double h;
+    /* per corner row (4 per voxel, BL BR TR TL): batch row, cog and arm (square centre - cog) */
+    const int *batch_row;
+    const double *cog, *arm;
+    /* outputs per corner row */
+    double *cs, *rot, *org, *sv;
+    /* per voxel outputs: centre (2), axis (2), area pre-activation */
+    double *centre, *axis, *pre_a;
+    /* windows: ring buffers (rows of n_vox, written twice, as sensors.py) */
+    double *touch_ring, *vel_ring; /* vel: 2 per voxel */
+    const double *contacts;
+    int touch_window, vel_window;
+    /* F = [vx vy interleaved (2N) | a (N) | t (N) | lidar 3 per lidar voxel]; pre = first 3N */
+    double *f, *pre;
+    /* lidar */
+    int n_lidar;
+    const int *lidar_voxels;
+    const double *ray; /* 3 complex directions (x, y) */
+    void *space;
+    vsr_query_fn query;
+    vsr_filter filter;
+    vsr_query_info *info;
+    /* springs: per spring end (2 per spring, A then B): corner row, anchor (2), lever to
+     * our cog (2), lever to the bare square's centre (2), our body's 1/m and 1/I */
+    const int *spring_row;
+    const double *anchor, *lever_o, *lever_b, *inv_m, *inv_i;
+    double bare_inv_m2, bare_inv_i, w2, hh, h_damp; /* 2/m_bare, 1/I_bare, omega^2, h(2 zeta omega + h omega^2), h */
+    double *stiff, *damp;
+    /* spring fields in chipmunk memory: base[index[f * S + j]], f = rest, stiffness, damping */
+    double *field_base;
+    const long long *field_index;
+    const double *rest0, *span0, *span1; /* per spring */
+} vsr_t;
+
+static double expit(double x) { return 1.0 / (1.0 + exp(-x)); }
+
+/* Gather the corner rows from the batch array and predict dyn4j's state. */
+void vsr_predict(vsr_t *k, const double *raw)
+{
+    int r, n = 4 * k->n_vox;
+    for (r = 0; r < n; r++) {
+        const double *b = raw + (size_t)k->batch_row[r] * (size_t)k->stride;
+        double *c = k->cs + 6 * r;
+        double a = b[k->col_angle], x = b[k->col_pos], y = b[k->col_pos + 1];
+        double vx = b[k->col_vel], vy = b[k->col_vel + 1], w = b[k->col_w];
+        double cs = cos(a), sn = sin(a);
+        double gx = k->cog[2 * r], gy = k->cog[2 * r + 1];
+        double ax = k->arm[2 * r], ay = k->arm[2 * r + 1];
+        double rgx = cs * gx - sn * gy, rgy = sn * gx + cs * gy;
+        double rax = cs * ax - sn * ay, ray = sn * ax + cs * ay;
+        c[0] = a; c[1] = x; c[2] = y; c[3] = vx; c[4] = vy; c[5] = w;
+        k->rot[2 * r] = cs;
+        k->rot[2 * r + 1] = sn;
+        k->org[2 * r] = x + k->h * (vx + w * rgy);
+        k->org[2 * r + 1] = y + k->h * (vy - w * rgx);
+        k->sv[2 * r] = vx - w * ray;
+        k->sv[2 * r + 1] = vy + w * rax;
+    }
+}
+
+/* Sense (after vsr_predict): windows, features; returns the sum of the voxel centres' x.
+ * count: readings so far (before this one); nt, nv: this reading's window lengths. */
+double vsr_sense(vsr_t *k, int count, int nt, int nv)
+{
+    int i, j, n = k->n_vox;
+    int st = count % k->touch_window + k->touch_window;
+    int sv = count % k->vel_window + k->vel_window;
+    double xsum = 0.0;
+    for (i = 0; i < n; i++) {
+        const double *o = k->org + 8 * i; /* BL BR TR TL */
+        const double *v = k->sv + 8 * i;
+        double e1x = o[2] - o[0], e1y = o[3] - o[1];
+        double e2x = o[4] - o[6], e2y = o[5] - o[7];
+        double d1x = o[4] - o[0], d1y = o[5] - o[1];
+        double d2x = o[6] - o[2], d2y = o[7] - o[3];
+        double cx = ((o[0] + o[2]) + (o[4] + o[6])) * 0.25;
+        double cy = ((o[1] + o[3]) + (o[5] + o[7])) * 0.25;
+        double r1 = sqrt(e1x * e1x + e1y * e1y), r2 = sqrt(e2x * e2x + e2y * e2y);
+        double ux = e1x / r1 + e2x / r2, uy = e1y / r1 + e2y / r2;
+        double ru = sqrt(ux * ux + uy * uy);
+        double vmx = ((v[0] + v[2]) + (v[4] + v[6])) * 0.25;
+        double vmy = ((v[1] + v[3]) + (v[5] + v[7])) * 0.25;
+        double lx, ly, t;
+        ux = ux / ru;
+        uy = uy / ru;
+        lx = vmx * ux + vmy * uy;
+        ly = vmy * ux - vmx * uy;
+        k->centre[2 * i] = cx;
+        k->centre[2 * i + 1] = cy;
+        k->axis[2 * i] = ux;
+        k->axis[2 * i + 1] = uy;
+        k->pre_a[i] = ((d1x * d2y - d1y * d2x) * (0.5 / 9.0) - 1.0) * 8.0;
+        xsum = xsum + cx;
+        t = k->contacts[i] < 1.0 ? k->contacts[i] : 1.0;
+        k->touch_ring[(size_t)st * n + i] = t;
+        k->touch_ring[(size_t)(st - k->touch_window) * n + i] = t;
+        k->vel_ring[2 * ((size_t)sv * n + i)] = lx;
+        k->vel_ring[2 * ((size_t)sv * n + i) + 1] = ly;
+        k->vel_ring[2 * ((size_t)(sv - k->vel_window) * n + i)] = lx;
+        k->vel_ring[2 * ((size_t)(sv - k->vel_window) * n + i) + 1] = ly;
+    }
+    for (i = 0; i < n; i++) {
+        double ax = 0.0, ay = 0.0, tt = 0.0;
+        for (j = sv + 1 - nv; j <= sv; j++) {
+            ax = ax + k->vel_ring[2 * ((size_t)j * n + i)];
+            ay = ay + k->vel_ring[2 * ((size_t)j * n + i) + 1];
+        }
+        for (j = st + 1 - nt; j <= st; j++) tt = tt + k->touch_ring[(size_t)j * n + i];
+        k->pre[2 * i] = ax / nv * 0.5;
+        k->pre[2 * i + 1] = ay / nv * 0.5;
+        k->pre[2 * n + i] = k->pre_a[i];
+        k->f[3 * n + i] = tt / nt;
+    }
+    for (i = 0; i < 3 * n; i++) k->f[i] = expit(k->pre[i]);
+    for (i = 0; i < k->n_lidar; i++) {
+        int vi = k->lidar_voxels[i];
+        double cx = k->centre[2 * vi], cy = k->centre[2 * vi + 1];
+        double ux = k->axis[2 * vi], uy = k->axis[2 * vi + 1];
+        for (j = 0; j < 3; j++) {
+            int r = 3 * i + j;
+            double rx = k->ray[2 * j], ry = k->ray[2 * j + 1];
+            vsr_vect a, b;
+            a.x = cx;
+            a.y = cy;
+            b.x = cx + (ux * rx - uy * ry);
+            b.y = cy + (ux * ry + uy * rx);
+            k->query(k->space, a, b, 0.0, k->filter, k->info + r);
+            k->f[4 * n + r] = k->info[r].alpha;
+        }
+    }
+    return xsum;
+}
+
+/* Stiffness and damping of every spring for the current (predicted) geometry, written
+ * into chipmunk's structs and into k->stiff / k->damp. */
+void vsr_springs(vsr_t *k)
+{
+    int j, e, s = k->n_springs;
+    for (j = 0; j < s; j++) {
+        double px[2], py[2], dx, dy, len, nx, ny, inv_o, inv_b, cro[2], crb[2], x;
+        for (e = 0; e < 2; e++) {
+            int q = 2 * j + e, r = k->spring_row[q];
+            double cs = k->rot[2 * r], sn = k->rot[2 * r + 1];
+            double ax = k->anchor[2 * q], ay = k->anchor[2 * q + 1];
+            px[e] = k->org[2 * r] + (cs * ax - sn * ay);
+            py[e] = k->org[2 * r + 1] + (sn * ax + cs * ay);
+        }
+        dx = px[1] - px[0];
+        dy = py[1] - py[0];
+        len = sqrt(dx * dx + dy * dy);
+        nx = dx / len;
+        ny = dy / len;
+        for (e = 0; e < 2; e++) {
+            int q = 2 * j + e, r = k->spring_row[q];
+            double cs = k->rot[2 * r], sn = k->rot[2 * r + 1];
+            double ox = k->lever_o[2 * q], oy = k->lever_o[2 * q + 1];
+            double bx = k->lever_b[2 * q], by = k->lever_b[2 * q + 1];
+            double rox = cs * ox - sn * oy, roy = sn * ox + cs * oy;
+            double rbx = cs * bx - sn * by, rby = sn * bx + cs * by;
+            cro[e] = rox * ny - roy * nx;
+            crb[e] = rbx * ny - rby * nx;
+        }
+        inv_o = (k->inv_m[2 * j] + k->inv_m[2 * j + 1]) +
+                (cro[0] * cro[0] * k->inv_i[2 * j] + cro[1] * cro[1] * k->inv_i[2 * j + 1]);
+        inv_b = k->bare_inv_m2 + (crb[0] * crb[0] * k->bare_inv_i + crb[1] * crb[1] * k->bare_inv_i);
+        x = k->hh * inv_o / inv_b;
+        k->stiff[j] = k->w2 / inv_b;
+        k->damp[j] = log1p(x) / (k->h_damp * inv_o);
+        k->field_base[k->field_index[s + j]] = k->stiff[j];
+        k->field_base[k->field_index[2 * s + j]] = k->damp[j];
+    }
+}
+
+/* Rest lengths for one signal per voxel f (already clipped): rest - (span0 f+ + span1 f-). */
+void vsr_rest(vsr_t *k, const double *f, double *rest)
+{
+    int i, j, per = k->n_springs / k->n_vox;
+    for (i = 0; i < k->n_vox; i++) {
+        double fp = f[i] > 0.0 ? f[i] : 0.0, fm = f[i] < 0.0 ? f[i] : 0.0;
+        for (j = i * per; j < (i + 1) * per; j++) {
+            rest[j] = k->rest0[j] - (k->span0[j] * fp + k->span1[j] * fm);
+            k->field_base[k->field_index[j]] = rest[j];
+        }
+    }
 }
