@@ -15,7 +15,6 @@ import importlib
 import json
 import math
 import os
-import pickle
 import re
 import sys
 import time
@@ -27,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from wnchl.checkpoint import Checkpoint, encode, read_checkpoint
 from wnchl.errors import ConfigError, WnchlError
 from wnchl.es import STRATEGIES, make_strategy
 from wnchl.evaluate import EvalSpec, evaluate_population
@@ -43,9 +43,9 @@ from wnchl.rundir import (  # noqa: F401 - the run file names are part of this m
 )
 from wnchl.vocab import MODELS
 
-CHECKPOINT_FORMAT = "wnchl-checkpoint"
-CHECKPOINT_VERSION = 1
-
+DEFAULT_GENS = 500
+# Keys that only stop a run earlier or later: a resume may change them (to extend a run).
+LIMIT_KEYS = ("gens", "max_evals")
 # Keys that only change how a run is executed, never its results: they may differ on resume.
 EXECUTION_KEYS = ("workers", "backend", "address", "out", "progress", "checkpoint_every")
 
@@ -63,7 +63,8 @@ class TrainConfig:
     mw: int | None = None
     es: str = "es1"
     pop: int | None = None
-    gens: int = 500
+    gens: int | None = None  # None: 500, or no limit when max_evals is set
+    max_evals: int | None = None  # budget in evaluations (episodes); a generation never exceeds it
     sigma: float | None = None
     lr: float | None = None
     lr_decay: float | None = None
@@ -72,6 +73,15 @@ class TrainConfig:
     sigma_min: float | None = None
     parents: int | None = None
     init_range: float | None = None
+    init_std: float | None = None
+    elite_reeval: bool | None = None
+    max_speed: float | None = None
+    momentum: float | None = None
+    sigma_lr: float | None = None
+    sigma_max_change: float | None = None
+    weight_decay: float | None = None
+    beta1: float | None = None
+    beta2: float | None = None
     seed: int = 0
     episodes: int = 1
     max_steps: int | None = None
@@ -87,18 +97,15 @@ class TrainConfig:
     plugins: list[str] = field(default_factory=list)
     task_kwargs: dict[str, Any] = field(default_factory=dict)
 
+    def gen_limit(self) -> int | None:
+        """The generation limit: ``gens``; else 500, or none when a ``max_evals`` budget is set."""
+        if self.gens is not None:
+            return self.gens
+        return None if self.max_evals is not None else DEFAULT_GENS
+
     def strategy_params(self) -> dict[str, Any]:
-        return dict(
-            popsize=self.pop,
-            sigma=self.sigma,
-            lr=self.lr,
-            lr_decay=self.lr_decay,
-            sigma_decay=self.sigma_decay,
-            lr_min=self.lr_min,
-            sigma_min=self.sigma_min,
-            parents=self.parents,
-            init_range=self.init_range,
-        )
+        """The strategy's hyper-parameters (None = the strategy's default)."""
+        return {_STRATEGY_ARG.get(k, k): getattr(self, k) for k in STRATEGY_KEYS}
 
     def eval_spec(self) -> EvalSpec:
         return EvalSpec(
@@ -120,6 +127,28 @@ class TrainConfig:
         return dataclasses.asdict(self)
 
 
+# Config keys that are strategy hyper-parameters (``pop`` is the strategies' ``popsize``).
+STRATEGY_KEYS = (
+    "pop",
+    "sigma",
+    "lr",
+    "lr_decay",
+    "sigma_decay",
+    "lr_min",
+    "sigma_min",
+    "parents",
+    "init_range",
+    "init_std",
+    "elite_reeval",
+    "max_speed",
+    "momentum",
+    "sigma_lr",
+    "sigma_max_change",
+    "weight_decay",
+    "beta1",
+    "beta2",
+)
+_STRATEGY_ARG = {"pop": "popsize"}
 _FIELDS = {f.name: f for f in fields(TrainConfig)}
 _TYPES: dict[str, tuple[type, ...]] = {
     "int": (int,),
@@ -233,7 +262,10 @@ def validate(cfg: TrainConfig) -> None:
         cfg.backend in BACKENDS,
         f"backend must be one of {', '.join(BACKENDS)}, got {cfg.backend!r}",
     )
-    need(cfg.gens >= 1, f"gens must be >= 1, got {cfg.gens}")
+    need(cfg.gens is None or cfg.gens >= 1, f"gens must be >= 1, got {cfg.gens}")
+    need(
+        cfg.max_evals is None or cfg.max_evals >= 1, f"max_evals must be >= 1, got {cfg.max_evals}"
+    )
     need(cfg.seed >= 0, f"seed must be >= 0, got {cfg.seed}")
     need(
         1 <= cfg.episodes <= MAX_EPISODES,
@@ -315,33 +347,9 @@ def to_toml(data: dict[str, Any]) -> str:
 # --- files ---------------------------------------------------------------------------
 
 
-def load_checkpoint(run_dir: str | os.PathLike) -> dict[str, Any]:
-    path = Path(run_dir) / CHECKPOINT
-    if not path.exists():
-        raise WnchlError(f"{run_dir}: no {CHECKPOINT} to resume from")
-    try:
-        with open(path, "rb") as fh:
-            ck = pickle.load(fh)
-    except Exception as exc:  # noqa: BLE001 - any unpickling failure is a bad file
-        raise WnchlError(f"{path}: unreadable checkpoint ({type(exc).__name__})") from None
-    if not isinstance(ck, dict) or ck.get("format") != CHECKPOINT_FORMAT:
-        raise WnchlError(f"{path}: not a wnchl checkpoint")
-    if ck.get("version", 0) > CHECKPOINT_VERSION:
-        raise WnchlError(f"{path}: checkpoint version {ck['version']} is too new; upgrade wnchl")
-    return ck
-
-
 def encode_checkpoint(cfg: TrainConfig, state: Any, book: dict[str, Any]) -> bytes:
-    # Serialised at commit time: cma's ask mutates its object, so a later pickle of
-    # the same state would not be the committed one.
-    ck = {
-        "format": CHECKPOINT_FORMAT,
-        "version": CHECKPOINT_VERSION,
-        "config": cfg.to_dict(),
-        "state": state,
-        "book": book,
-    }
-    return pickle.dumps(ck, protocol=pickle.HIGHEST_PROTOCOL)
+    """The checkpoint file's bytes (npz + JSON, :mod:`wnchl.checkpoint`)."""
+    return encode(cfg.to_dict(), state, book)
 
 
 # --- the run -------------------------------------------------------------------------
@@ -357,25 +365,44 @@ class TrainResult:
 
 
 class _Progress:
-    """tqdm on a terminal; otherwise a plain line every ``every`` generations."""
+    """tqdm on a terminal; otherwise a plain line every 5 % of the run.
 
-    def __init__(self, mode: str, total: int, initial: int) -> None:
+    The run's length is counted in generations, or in evaluations under a
+    ``max_evals`` budget.
+    """
+
+    def __init__(self, mode: str, gens: int | None, max_evals: int | None, book: dict) -> None:
         tty = sys.stdout.isatty()
         self.mode = mode if mode != "auto" else ("bar" if tty else "lines")
-        self.every = max(1, total // 20)
+        self.by_evals = max_evals is not None
+        self.total = max_evals if self.by_evals else gens
+        self.done = book["evaluations"] if self.by_evals else None
+        self.every = max(1, (self.total or 20) // 20)
         self.bar = None
         if self.mode == "bar":
             from tqdm import tqdm
 
-            self.bar = tqdm(total=total, initial=initial, unit="gen", dynamic_ncols=True)
+            unit = "eval" if self.by_evals else "gen"
+            self.bar = tqdm(total=self.total, unit=unit, dynamic_ncols=True)
 
-    def update(self, rec: dict[str, Any], total: int) -> None:
+    def update(self, rec: dict[str, Any]) -> None:
+        pos = rec["evaluations"] if self.by_evals else rec["gen"] + 1
+        before = self.done if self.done is not None else pos - 1
+        self.done = pos
         if self.bar is not None:
             self.bar.set_postfix(best=f"{rec['best_so_far']:.4g}", mean=f"{rec['mean']:.4g}")
-            self.bar.update(1)
-        elif self.mode == "lines" and (rec["gen"] % self.every == 0 or rec["gen"] == total - 1):
+            self.bar.n = pos
+            self.bar.refresh()
+        elif self.mode == "lines" and (
+            pos // self.every > before // self.every or pos == self.total or before == 0
+        ):
+            where = (
+                f"evals {pos}/{self.total}  gen {rec['gen']}"
+                if self.by_evals
+                else f"gen {rec['gen']:4d}/{self.total}"
+            )
             print(
-                f"gen {rec['gen']:4d}/{total}  best {rec['best']:.4g}  mean {rec['mean']:.4g}  "
+                f"{where}  best {rec['best']:.4g}  mean {rec['mean']:.4g}  "
                 f"best so far {rec['best_so_far']:.4g}  ({rec['wall_time']:.1f} s)",
                 flush=True,
             )
@@ -389,17 +416,9 @@ def _resolve(cfg: TrainConfig, strategy: Any) -> dict[str, Any]:
     """The config with the strategy's defaults filled in (what the run really used)."""
     d = cfg.to_dict()
     d["pop"] = int(strategy.popsize)
-    for key in (
-        "sigma",
-        "lr",
-        "lr_decay",
-        "sigma_decay",
-        "lr_min",
-        "sigma_min",
-        "parents",
-        "init_range",
-    ):
-        if hasattr(strategy, key) and getattr(strategy, key) is not None:
+    d["gens"] = cfg.gen_limit()
+    for key in STRATEGY_KEYS[1:]:
+        if getattr(strategy, key, None) is not None:
             d[key] = getattr(strategy, key)
     return d
 
@@ -442,7 +461,7 @@ def _setup(cfg: TrainConfig) -> _Setup:
     pkw = spec.policy_kwargs(task)
     dim = wnchl.genome_size(cfg.model, tuple(task.sizes), pkw["eta"] is not None)
     wnchl.policy_from_genome(np.zeros(dim), **pkw)  # fail here, not in a worker, on bad settings
-    strategy = make_strategy(cfg.es, **cfg.strategy_params())
+    strategy = make_strategy(cfg.es, dim=dim, **cfg.strategy_params())
     return _Setup(cfg, spec, pkw, dim, strategy)
 
 
@@ -501,17 +520,18 @@ def resume(
 ) -> TrainResult:
     """Continue a run from its checkpoint (a run stopped before its first checkpoint starts
     from its config). ``overrides`` may change execution keys (workers, backend, address,
-    progress, checkpoint_every) and raise ``gens`` (to extend a run)."""
+    progress, checkpoint_every) and the limits ``gens`` / ``max_evals`` (to extend a run).
+    An old pickle checkpoint (``checkpoint.pkl``) is refused (:mod:`wnchl.checkpoint`)."""
     with RunDir.open(run_dir) as run:
-        ck = load_checkpoint(run.path) if run.has_checkpoint() else None
+        ck: Checkpoint | None = read_checkpoint(run.path) if run.has_checkpoint() else None
         source = run.path / (CHECKPOINT if ck is not None else CONFIG_JSON)
-        values = dict(ck["config"]) if ck is not None else run.saved_config() or {}
-        done = int(ck["state"].generation) if ck is not None else 0
+        values = dict(ck.config) if ck is not None else run.saved_config() or {}
+        done = int(ck.state.generation) if ck is not None else 0
         run.check_log(done)  # a damaged log stops the resume before anything is written
         for k, v in (overrides or {}).items():
             if k == "out" and Path(v).resolve() != run.path.resolve():
                 raise ConfigError(f"--resume continues in {run_dir}; drop --out {v}")
-            if k not in EXECUTION_KEYS and k != "gens" and v != values.get(k):
+            if k not in EXECUTION_KEYS and k not in LIMIT_KEYS and v != values.get(k):
                 raise ConfigError(
                     f"cannot change {k!r} when resuming (it would change the results)"
                 )
@@ -522,13 +542,18 @@ def resume(
                 f"{run_dir} has completed {done} generations; --gens {gens} would undo "
                 f"them (nothing is changed): pass --gens N >= {done} to extend the run"
             )
+        max_evals = values.get("max_evals")
+        spent = int(ck.book["evaluations"]) if ck is not None else 0
+        if isinstance(max_evals, int) and not isinstance(max_evals, bool) and max_evals < spent:
+            raise ConfigError(
+                f"{run_dir} has spent {spent} evaluations; --max-evals {max_evals} would undo "
+                f"them (nothing is changed): pass --max-evals N >= {spent} to extend the run"
+            )
         values["out"] = str(run_dir)
         setup = _setup(make_config(values, source=str(source)))
         if ck is None:
             return _start(setup, run, progress, callback)
-        state, book = ck["state"], dict(ck["book"])
-        if hasattr(state, "es"):  # cma picks its popsize at init
-            setup.strategy.popsize = int(state.es.popsize)
+        state, book = ck.state, dict(ck.book)
         _write_config(run, _resolve(setup.cfg, setup.strategy))  # gens may have been extended
         _sync_best(run, book, setup)
         run.start_log(state.generation)
@@ -538,17 +563,24 @@ def resume(
 def _loop(
     setup: _Setup, run: RunDir, state: Any, book: dict[str, Any], progress: str, callback: Any
 ) -> TrainResult:
-    """Generations from ``state`` to ``cfg.gens``: evaluate, log, checkpoint."""
+    """Generations from ``state`` to the limit or budget: evaluate, log, checkpoint."""
     cfg, strategy = setup.cfg, setup.strategy
-    committed = (encode_checkpoint(cfg, state, book), state.generation, book)
-    bar = _Progress(progress, cfg.gens, state.generation)
+    # States are values (never mutated), so the last committed one is simply kept and
+    # encoded when it is written.
+    committed = written = (state, book)
+    limit = cfg.gen_limit()
+    bar = _Progress(progress, limit, cfg.max_evals, book)
     backend = make_backend(cfg.backend, setup.spec, cfg.workers, cfg.address)
     interrupted = False
     try:
-        while state.generation < cfg.gens:
+        while limit is None or state.generation < limit:
             gen = state.generation
             t0 = time.perf_counter()
             pop, state = strategy.ask(state)
+            # An evaluation is one episode: a genome scored on K episodes costs K.
+            cost = len(pop) * cfg.episodes
+            if cfg.max_evals is not None and book["evaluations"] + cost > cfg.max_evals:
+                break  # the budget is spent: a generation never exceeds it
             fitness, steps, evals = evaluate_population(
                 backend,
                 pop,
@@ -568,7 +600,7 @@ def _loop(
                 )
                 run.write_best(_best_policy(book, setup))
             dt = time.perf_counter() - t0
-            book["evaluations"] += evals
+            book["evaluations"] += evals * cfg.episodes  # retries included
             book["env_steps"] += steps
             book["wall_time"] += dt
             rec = {
@@ -586,22 +618,25 @@ def _loop(
             }
             run.append_log(rec)
             state = new_state
-            committed = (encode_checkpoint(cfg, state, book), state.generation, book)
-            if state.generation % cfg.checkpoint_every == 0 or state.generation == cfg.gens:
-                run.write_checkpoint(committed[0])
-            bar.update(rec, cfg.gens)
+            committed = (state, book)
+            if state.generation % cfg.checkpoint_every == 0:
+                run.write_checkpoint(encode_checkpoint(cfg, *committed))
+                written = committed
+            bar.update(rec)
             if callback is not None:
                 callback(rec)
+        if committed is not written:  # the last generation, or a stop on the budget
+            run.write_checkpoint(encode_checkpoint(cfg, *committed))
     except KeyboardInterrupt:
         interrupted = True
-        run.write_checkpoint(committed[0])
-        _sync_best(run, committed[2], setup)  # best.policy may be ahead of the checkpoint
+        run.write_checkpoint(encode_checkpoint(cfg, *committed))
+        _sync_best(run, committed[1], setup)  # best.policy may be ahead of the checkpoint
     finally:
         bar.close()
         backend.close()
-    _, generation, book = committed
+    state, book = committed
     return TrainResult(
-        run.path, generation, book["best_fitness"], book["best_generation"], interrupted
+        run.path, state.generation, book["best_fitness"], book["best_generation"], interrupted
     )
 
 
