@@ -355,24 +355,41 @@ def ground_quads(xs: list[float], ys: list[float], depth: float) -> list[tuple]:
     return out
 
 
+def quad_boxes(quads: list[tuple]) -> list[tuple[float, float, float, float]]:
+    """Per quad (x + r, x − r, y + r, y − r) of its world centre and radius: the box that
+    dyn4j's swept-AABB test compares with (the quads are static: computed once)."""
+    out = []
+    for _, c, rad, tq in quads:
+        gx = tq[0] * c[0] + tq[1] * c[1] + tq[4]
+        gy = tq[2] * c[0] + tq[3] * c[1] + tq[5]
+        out.append((gx + rad, gx - rad, gy + rad, gy - rad))
+    return out
+
+
 def square_toi(
-    t0: tuple, t1: tuple, dp: tuple[float, float], da: float, quads: list[tuple], skip: list
+    t0: tuple,
+    t1: tuple,
+    dp: tuple[float, float],
+    da: float,
+    quads: list[tuple],
+    skip: list,
+    boxes: list[tuple[float, float, float, float]] | None = None,
 ) -> tuple[int, tuple] | None:
     """World.solveTOI for one corner square: (quad index, toi) of the earliest impact or None.
 
     ``t0``/``t1``: the square's transforms at the start / end of the step; ``dp``, ``da``:
-    its velocity and angular velocity times the step; ``skip[q]`` true: it touches quad q.
+    its velocity and angular velocity times the step; ``skip[q]`` true: it touches quad q;
+    ``boxes``: ``quad_boxes(quads)`` (computed here if not given).
     """
     r = SQUARE_RADIUS
     lo_x, hi_x = min(t0[4], t1[4]) - r, max(t0[4], t1[4]) + r
     lo_y, hi_y = min(t0[5], t1[5]) - r, max(t0[5], t1[5]) + r
     best, t2 = None, 1.0
-    for q, (verts, c, rad, tq) in enumerate(quads):
-        if skip[q]:
-            continue
-        gx = tq[0] * c[0] + tq[1] * c[1] + tq[4]
-        gy = tq[2] * c[0] + tq[3] * c[1] + tq[5]
-        if lo_x > gx + rad or hi_x < gx - rad or lo_y > gy + rad or hi_y < gy - rad:
+    if boxes is None:
+        boxes = quad_boxes(quads)
+    for q, (verts, c, _, tq) in enumerate(quads):
+        xr, xl, yr, yl = boxes[q]
+        if lo_x > xr or hi_x < xl or lo_y > yr or hi_y < yl or skip[q]:
             continue
         toi = time_of_impact(SQUARE_VERTS, (0.0, 0.0), r, t0, dp, da, verts, c, tq, t2)
         if toi is not None and toi[0] < t2:
@@ -423,8 +440,10 @@ class RobotCCD:
         self.cog, self.mass, self.moment = cog, mass, moment
         # Contacts (begin − separate) per square and quad, as the kernel reads them.
         self.touching = np.zeros((len(self.squares), len(quads)), dtype=np.uint8)
+        self.boxes = quad_boxes(quads)
         self._kernel = kernel.load() if use_kernel else None
         if self._kernel is not None:
+            ffi = self._kernel[0]
             self._tables = (
                 np.array([r for r, _, _ in self.squares], dtype=np.intc),
                 np.array([b for _, b, _ in self.squares], dtype=np.intc),
@@ -433,8 +452,34 @@ class RobotCCD:
                 np.array(
                     [[*np.ravel(v), *c, r, t[4], t[5]] for v, c, r, t in quads], dtype=np.float64
                 ),
+                np.array(self.boxes, dtype=np.float64),
             )
             self._out = np.zeros((len(self.squares), 13))
+            # The call's arguments after ``rows``, built once (cffi casts cost µs each).
+            sq_row, sq_body, sq_off, cog_a, quads_a, boxes_a = self._tables
+
+            def ptr(a: np.ndarray, ctype: str) -> object:
+                return ffi.cast(ctype, ffi.from_buffer(a))
+
+            self._args = (
+                len(self.squares),
+                ptr(sq_row, "int *"),
+                ptr(sq_body, "int *"),
+                ptr(sq_off, "double *"),
+                ptr(cog_a, "double *"),
+                self.h,
+                _H,
+                SQUARE_RADIUS,
+                SQUARE_INV_M,
+                SQUARE_INV_I,
+                len(self.quads),
+                ptr(quads_a, "double *"),
+                ptr(boxes_a, "double *"),
+                ptr(self.touching, "unsigned char *"),
+                ptr(self._out, "double *"),
+                len(self.squares),
+            )
+            self._rows: np.ndarray | None = None
 
     def contact(self, square: int, quad: int, delta: int) -> None:
         """Count a begin (+1) / separate (−1) between a square and a ground quad.
@@ -459,7 +504,7 @@ class RobotCCD:
         for s, (row, body, (ox, oy)) in enumerate(self.squares):
             a, x, y, vx, vy, w = rows[row]
             t0, t1, dp, da = self._sweep(a, x, y, vx, vy, w, body, ox, oy, h)
-            hit = square_toi(t0, t1, dp, da, self.quads, touching[s])
+            hit = square_toi(t0, t1, dp, da, self.quads, touching[s], self.boxes)
             if hit is not None:
                 _, toi = hit
                 moved = lerp_transform(t0, t1, toi[0])
@@ -468,28 +513,13 @@ class RobotCCD:
 
     def _events_c(self, rows: np.ndarray) -> list[tuple[int, tuple]]:
         ffi, lib = self._kernel
-        rows = np.ascontiguousarray(rows, dtype=np.float64)
-        sq_row, sq_body, sq_off, cog, quads = self._tables
+        if rows is not self._rows:  # the env passes the same state buffer every step
+            rows = np.ascontiguousarray(rows, dtype=np.float64)
+            self._rows, self._rows_ptr = rows, ffi.cast("double *", ffi.from_buffer(rows))
         out = self._out
-        p = ffi.from_buffer
-        n = lib.vsr_toi(
-            ffi.cast("double *", p(rows)),
-            len(self.squares),
-            ffi.cast("int *", p(sq_row)),
-            ffi.cast("int *", p(sq_body)),
-            ffi.cast("double *", p(sq_off)),
-            ffi.cast("double *", p(cog)),
-            self.h,
-            _H,
-            SQUARE_RADIUS,
-            SQUARE_INV_M,
-            SQUARE_INV_I,
-            len(self.quads),
-            ffi.cast("double *", p(quads)),
-            ffi.cast("unsigned char *", p(self.touching)),
-            ffi.cast("double *", p(out)),
-            len(self.squares),
-        )
+        n = lib.vsr_toi(self._rows_ptr, *self._args)
+        if n == 0:
+            return []
         return [(int(o[0]), tuple(o[1:7].tolist()), tuple(o[7:13].tolist())) for o in out[:n]]
 
     def _sweep(self, a, x, y, vx, vy, w, body, ox, oy, h):

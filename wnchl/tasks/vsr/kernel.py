@@ -50,7 +50,7 @@ void vsr_springs(vsr_t *k);
 void vsr_rest(vsr_t *k, const double *f, double *rest);
 int vsr_toi(const double *rows, int n_squares, const int *sq_row, const int *sq_body,
             const double *sq_off, const double *cog, double h, double sq_half, double sq_radius,
-            double inv_m, double inv_i, int n_quads, const double *quads,
+            double inv_m, double inv_i, int n_quads, const double *quads, const double *qbox,
             const unsigned char *touch, double *out, int max_events);
 """
 SOURCE = Path(__file__).with_name("vsr_kernel.c")

@@ -304,12 +304,13 @@ static tf_t solve_toi(const tf_t *t, double inv_m, double inv_i, const sep_t *s)
 /* World.solveTOI over the corner squares. Per square: its row in `rows` (angle, origin x,
  * y, cog vx, vy, omega of its body), its body, its centre's offset from the body origin;
  * per body its cog (body coordinates). Per quad: 8 local vertex coordinates, centre (2),
- * radius, translation (x, y): 13 values. touch[s * n_quads + q] != 0: square s touches
- * quad q. Writes per event: square, t1 (6), new transform (6) = 13 values; returns the
+ * radius, translation (x, y): 13 values; qbox: per quad its world centre's x + r, x - r,
+ * y + r, y - r (the swept-box test; static quads: computed once, ccd.quad_boxes).
+ * touch[s * n_quads + q] != 0: square s touches quad q. Writes per event: square, t1 (6), new transform (6) = 13 values; returns the
  * number of events (at most max_events). */
 int vsr_toi(const double *rows, int n_squares, const int *sq_row, const int *sq_body,
             const double *sq_off, const double *cog, double h, double sq_half, double sq_radius,
-            double inv_m, double inv_i, int n_quads, const double *quads,
+            double inv_m, double inv_i, int n_quads, const double *quads, const double *qbox,
             const unsigned char *touch, double *out, int max_events)
 {
     double sv[8];
@@ -344,16 +345,14 @@ int vsr_toi(const double *rows, int n_squares, const int *sq_row, const int *sq_
         lo_y = (t0.y < t1.y ? t0.y : t1.y) - sq_radius;
         hi_y = (t0.y > t1.y ? t0.y : t1.y) + sq_radius;
         for (q = 0; q < n_quads; q++) {
-            const double *qd = quads + 13 * q;
+            const double *qd = quads + 13 * q, *box = qbox + 4 * q;
             tf_t tq;
-            double gqx, gqy, rad = qd[10], t;
+            double t;
             sep_t sep;
+            /* box: the quad's centre (world) +- its radius, computed once (ccd.py) */
+            if (lo_x > box[0] || hi_x < box[1] || lo_y > box[2] || hi_y < box[3]) continue;
             if (touch[(size_t)s * (size_t)n_quads + (size_t)q]) continue;
             tq.m00 = 1.0; tq.m01 = 0.0; tq.m10 = 0.0; tq.m11 = 1.0; tq.x = qd[11]; tq.y = qd[12];
-            gqx = tq.m00 * qd[8] + tq.m01 * qd[9] + tq.x;
-            gqy = tq.m10 * qd[8] + tq.m11 * qd[9] + tq.y;
-            if (lo_x > gqx + rad || hi_x < gqx - rad || lo_y > gqy + rad || hi_y < gqy - rad)
-                continue;
             if (time_of_impact(sv, 4, zero, sq_radius, &t0, sx * h, sy * h, w * h, qd, 4,
                                qd + 8, &tq, t2, &t, &sep) && t < t2) {
                 t2 = t;
