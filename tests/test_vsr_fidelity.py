@@ -6,7 +6,8 @@ and ranges, never single distances: the worm's main runs, the biped's medians
 over a 3-member ensemble (initial x shifted as Java's). The full table (10-member
 ensembles, flip-overs) is ``tools/vsr_fidelity.py``; docs/vsr.md shows it.
 The mechanics before dyn4j's soft springs failed the biped's thresholds
-(ensemble medians in Java's range 5 / 12, Spearman 0.03, 2 Hz biped ×8 Java's).
+(ensemble medians in Java's range 5 / 12, Spearman 0.03, 2 Hz biped ×8 Java's);
+without dyn4j's continuous collision pass the 2 Hz biped walked 0.3x Java's.
 """
 
 import json
@@ -51,15 +52,17 @@ def test_worm_ranks_and_ranges_as_java():
 
 
 def test_biped_ranks_ranges_and_speed_as_java():
-    # Today (3-member medians): Spearman 0.38, medians in range 11 / 12, main runs in
-    # range 9 / 12, 2 Hz 1.2 m vs Java's 3.9 m. The old mechanics: medians in range
-    # 5 / 12, Spearman 0.03, 2 Hz x8 (10-member ensembles, tools/vsr_fidelity.py).
+    # Today (3-member medians): Spearman 0.60, medians in range 10 / 12, main runs in
+    # range 9 / 12, 2 Hz 2.8 m vs Java's 3.9 m. Without dyn4j's CCD pass: Spearman
+    # 0.38, 2 Hz 1.2 m; the old mechanics: medians in range 5 / 12, Spearman 0.03,
+    # 2 Hz x8 (10-member ensembles, tools/vsr_fidelity.py).
     runs = _runs("biped")
     dist = np.array([[run_gait("biped", r["f"], r["phi"], o)[0] for o in OFFSETS] for r in runs])
     med = np.median(dist, axis=1)
     java_med = [r["perturbation_ensemble"]["median"] for r in runs]
-    assert spearmanr(med, java_med)[0] >= 0.3
+    assert spearmanr(med, java_med)[0] >= 0.5
     assert sum(_in_range(r, m) for r, m in zip(runs, med, strict=True)) >= 9
     assert sum(_in_range(r, d) for r, d in zip(runs, dist[:, 0], strict=True)) >= 7
     fast = [i for i, r in enumerate(runs) if r["f"] == 2.0]
-    assert np.mean(med[fast]) <= 2.0 * np.mean([java_med[i] for i in fast])
+    ratio = np.mean(med[fast]) / np.mean([java_med[i] for i in fast])
+    assert 0.5 <= ratio <= 2.0
