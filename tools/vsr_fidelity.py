@@ -1,6 +1,6 @@
 """Compare our VSR mechanics with the Java simulator on its flat PhaseSin gaits.
 
-    python tools/vsr_fidelity.py                 # full table (ensembles), ~2-4 min on 2 cores
+    python tools/vsr_fidelity.py                 # full table (ensembles), ~3-10 min on 2 cores
     python tools/vsr_fidelity.py --quick         # main runs only (no ensembles)
     python tools/vsr_fidelity.py --write-docs    # also rewrite the table in docs/vsr.md
     python tools/vsr_fidelity.py --json out.json # our figures, machine-readable
