@@ -50,7 +50,9 @@ def test_phasesin_in_rollout_moves_the_worm():
     task = make_task("vsr-worm-low", terrain="flat", episode_steps=300)
     f1 = rollout(make_baseline("phasesin:f=1,phi=0.5", task), task, seed=0)
     f0 = rollout(make_baseline("phasesin:a=0", task), task, seed=0)
-    assert abs(f0) < 0.05  # no actuation, no walking
+    # No actuation, no walking: only the landing moves it (5.6 cm: dyn4j's TOI solver
+    # pushes a landing square along GJK's normal at the touching corner, not straight up).
+    assert abs(f0) < 0.1
     assert abs(f1) > 0.5
 
 
