@@ -12,7 +12,7 @@ from __future__ import annotations
 import multiprocessing as mp
 import signal
 import sys
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
 from threadpoolctl import threadpool_limits
@@ -66,7 +66,11 @@ class WorkerPool:
 
     def map(self, fn: Callable[[Any, Any], Any], items: Iterable[Any]) -> list[Any]:
         """``[fn(state, item) for item in items]``, handed out one by one as workers free up."""
-        return list(self._pool.imap(_run, [(fn, item) for item in items], chunksize=1))
+        return list(self.imap(fn, items))
+
+    def imap(self, fn: Callable[[Any, Any], Any], items: Iterable[Any]) -> Iterator[Any]:
+        """:meth:`map` as each result arrives, in order (for progress bars)."""
+        return self._pool.imap(_run, [(fn, item) for item in items], chunksize=1)
 
     def close(self) -> None:
         self._pool.terminate()

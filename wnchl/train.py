@@ -41,13 +41,23 @@ from wnchl.rundir import (  # noqa: F401 - the run file names are part of this m
     RunDir,
     read_log,
 )
+from wnchl.trackers import Trackers, check_installed
 from wnchl.vocab import MODELS
 
 DEFAULT_GENS = 500
 # Keys that only stop a run earlier or later: a resume may change them (to extend a run).
 LIMIT_KEYS = ("gens", "max_evals")
 # Keys that only change how a run is executed, never its results: they may differ on resume.
-EXECUTION_KEYS = ("workers", "backend", "address", "out", "progress", "checkpoint_every")
+EXECUTION_KEYS = (
+    "workers",
+    "backend",
+    "address",
+    "out",
+    "progress",
+    "checkpoint_every",
+    "tensorboard",
+    "wandb",
+)
 
 
 @dataclass
@@ -96,6 +106,11 @@ class TrainConfig:
     retry: bool = True
     plugins: list[str] = field(default_factory=list)
     task_kwargs: dict[str, Any] = field(default_factory=dict)
+    tensorboard: bool = False  # also log each generation to RUN/tensorboard (wnchl.trackers)
+    wandb: bool = False  # also log each generation to Weights & Biases
+
+    def trackers(self) -> list[str]:
+        return [n for n in ("tensorboard", "wandb") if getattr(self, n)]
 
     def gen_limit(self) -> int | None:
         """The generation limit: ``gens``; else 500, or none when a ``max_evals`` budget is set."""
@@ -455,6 +470,7 @@ def _setup(cfg: TrainConfig) -> _Setup:
     import wnchl
 
     validate(cfg)
+    check_installed(cfg.trackers())
     _load_plugins(cfg.plugins)
     spec = cfg.eval_spec()
     task = spec.make_task()
@@ -571,6 +587,7 @@ def _loop(
     limit = cfg.gen_limit()
     bar = _Progress(progress, limit, cfg.max_evals, book)
     backend = make_backend(cfg.backend, setup.spec, cfg.workers, cfg.address)
+    trackers = Trackers(cfg.trackers(), run.path, cfg.to_dict())
     interrupted = False
     try:
         while limit is None or state.generation < limit:
@@ -617,6 +634,7 @@ def _loop(
                 "wall_time": book["wall_time"],
             }
             run.append_log(rec)
+            trackers.log(rec)
             state = new_state
             committed = (state, book)
             if state.generation % cfg.checkpoint_every == 0:
@@ -634,6 +652,7 @@ def _loop(
     finally:
         bar.close()
         backend.close()
+        trackers.close()
     state, book = committed
     return TrainResult(
         run.path, state.generation, book["best_fitness"], book["best_generation"], interrupted

@@ -18,6 +18,12 @@ W0_INITS = ("zeros", "uniform")
 # How a controller's arithmetic is done: IEEE floating point ("fixed", integer fixed
 # point for chips without an FPU, is planned and will be added here).
 ARITHMETICS = ("float",)
+# --progress of every long command (wnchl.progress): a bar on a terminal by default.
+PROGRESS = ("auto", "bar", "lines", "off")
+# --target of export / verify (wnchl.targets.registry holds what each one is).
+TARGET_NAMES = ("host", "cortex-m4", "cortex-m0plus", "atmega328p", "atmega2560")
+# --arduino BOARD (wnchl.targets.boards: which chip each one has).
+ARDUINO_BOARDS = ("uno", "nano", "mega", "zero")
 
 
 def choose(what: str, value: object, allowed: tuple[str, ...]) -> str:
