@@ -57,6 +57,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--arms", metavar="A,B", help="learning: the arms (default: the stage's own choice)"
     )
+    p.add_argument(
+        "--report-only",
+        action="store_true",
+        help="learning: write the stage's report from the runs on disk now, train nothing "
+        "(a study still under way: each run's marks so far)",
+    )
     p.add_argument("--out", required=True, metavar="DIR", help="experiment directory")
     p.add_argument(
         "--backend",
@@ -71,7 +77,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "--tasks",
         default=None,
         metavar="T1,T2",
-        help="only these tasks (comma-separated presets of the experiment)",
+        help="only these tasks (comma-separated presets of the experiment; learning: "
+        "the transfer targets on them)",
     )
     p.add_argument(
         "--no-direct",
@@ -85,9 +92,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def _run_learning(args: argparse.Namespace) -> int:
     from wnchl.experiments import learning
 
-    for flag in ("tasks", "no_direct"):
-        if getattr(args, flag):
-            raise WnchlError(f"--{flag.replace('_', '-')} does not apply to learning")
+    if args.no_direct:
+        raise WnchlError("--no-direct does not apply to learning")
+    tasks = [t.strip() for t in args.tasks.split(",") if t.strip()] if args.tasks else None
+    if tasks and args.stage != "transfer":
+        raise WnchlError("learning: --tasks chooses transfer targets (--stage transfer)")
     if args.stage is None:
         raise WnchlError(f"learning needs --stage ({', '.join(learning.STAGES)})")
     name = args.budget or "study"
@@ -109,7 +118,10 @@ def _run_learning(args: argparse.Namespace) -> int:
         if args.runs < 1:
             raise WnchlError(f"--runs must be >= 1, got {args.runs}")
         budget = learning.with_seeds(budget, args.stage, args.runs)
-    report = learning.run(args.stage, budget, out, ex, arms)
+    if args.report_only:
+        report = learning.report(args.stage, budget, out, arms, tasks)
+    else:
+        report = learning.run(args.stage, budget, out, ex, arms, tasks)
     print(f"report: {report}")
     return 0
 
