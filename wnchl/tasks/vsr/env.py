@@ -24,10 +24,12 @@ from gymnasium.utils import seeding
 from pymunk._chipmunk_cffi import lib as _cp
 
 from wnchl.errors import WnchlError
+from wnchl.tasks.vsr import ccd as _ccd
+from wnchl.tasks.vsr import kernel
 from wnchl.tasks.vsr.robot import RobotSpec
 from wnchl.tasks.vsr.sensors import COL_POS, SensorBank
 from wnchl.tasks.vsr.springs import SpringFieldWriter
-from wnchl.tasks.vsr.terrain import Terrain, parse_terrain
+from wnchl.tasks.vsr.terrain import GROUND_DEPTH, Terrain, parse_terrain
 from wnchl.tasks.vsr.voxel import (
     DAMPING_PER_S,
     ELASTICITY,
@@ -48,6 +50,7 @@ ITERATIONS = 10  # solver iterations per physics step (dyn4j: 10 velocity + 10 p
 GRAVITY = -9.8  # m/s², dyn4j's default
 COLLISION_SLOP = 0.005  # m of overlap allowed: dyn4j's linear tolerance
 COLLISION_BIAS = (1.0 - 0.2) ** 60  # overlap left after 1 s: 20 % per step (dyn4j's baumgarte)
+CCD = True  # dyn4j's continuous collision detection after each step (ccd.py)
 PLACE_X = 11.0  # robot's left edge (m)
 PLACE_GAP = 1.0  # initial gap between the robot and the ground (m)
 TRAIN = "train"
@@ -89,6 +92,7 @@ class VSREnv(gymnasium.Env):
 
     metadata = {"dt": DT, "render_modes": ["rgb_array"], "render_fps": round(1.0 / DT)}
     fast_springs = True  # False: set spring fields through pymunk (reference path, tests)
+    use_kernel = True  # False: the numpy reference instead of the compiled kernel (tests)
 
     def __init__(
         self,
@@ -171,11 +175,29 @@ class VSREnv(gymnasium.Env):
         space.add(*quads)
         built = build_robot(space, self.robot, self._placement(terrain), DT / SUBSTEPS)
         self.sensors.attach(space, built)
+        self._ccd = None
+        if CCD:
+            self._ccd = _ccd.RobotCCD(
+                _ccd.ground_quads(xs, ys, GROUND_DEPTH),
+                built.corner_body.tolist(),
+                built.corner_centre.tolist(),
+                [tuple(b.center_of_gravity) for b in built.bodies],
+                [b.mass for b in built.bodies],
+                [b.moment for b in built.bodies],
+                DT,
+                use_kernel=self.use_kernel,
+            )
+            self._quad_index = {q: k for k, q in enumerate(quads)}
+            self._square_index = {
+                built.corner_shapes[i][c]: 4 * i + k
+                for i in range(len(built.corner_shapes))
+                for k, c in enumerate(_ccd.JAVA_CORNERS)
+            }
         space.on_collision(
             ROBOT_COLLISION,
             GROUND_COLLISION,
-            begin=self.sensors.on_begin,
-            separate=self.sensors.on_separate,
+            begin=self._on_begin,
+            separate=self._on_separate,
         )
         self.space, self.built, self.terrain = space, built, terrain
         self._writer = SpringFieldWriter(built.springs, fast=self.fast_springs)
@@ -186,6 +208,50 @@ class VSREnv(gymnasium.Env):
         self._rest_rows = self._fields[0].reshape(self.robot.n_voxels, -1)
         self._rest_rows[:] = self._rest
         space.step(0.0)  # pymunk's own first-step checks (masses, moments); advances nothing
+        # The compiled per-step kernel (same bits as the numpy reference), when there is one.
+        self._kernel = None
+        kern = kernel.load() if self.use_kernel and self._writer.fast else None
+        if kern is not None:
+            self._kernel = kernel.StepKernel(kern, self.sensors, self._soft, self._writer, self)
+        self.sensors.kernel = self._kernel
+
+    def _on_begin(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
+        self.sensors.on_begin(arbiter, space, data)
+        if self._ccd is not None:
+            a, b = arbiter.shapes
+            sq = self._square_index.get(a, self._square_index.get(b))
+            q = self._quad_index.get(b, self._quad_index.get(a))
+            if sq is not None and q is not None:
+                self._ccd.contact(sq, q, 1)
+
+    def _on_separate(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
+        self.sensors.on_separate(arbiter, space, data)
+        if self._ccd is not None:
+            a, b = arbiter.shapes
+            sq = self._square_index.get(a, self._square_index.get(b))
+            q = self._quad_index.get(b, self._quad_index.get(a))
+            if sq is not None and q is not None:
+                self._ccd.contact(sq, q, -1)
+
+    def _toi(self) -> bool:
+        """dyn4j's TOI pass on the state just predicted; True if it moved a body."""
+        rows = self.sensors._cs
+        events = self._ccd.events(rows if self._ccd._kernel is not None else rows.tolist())
+        if not events:
+            return False
+        moves: dict[int, list[float]] = {}
+        for sq, t1, new in events:
+            body, dx, dy, dth = self._ccd.share(sq, t1, new, rows.tolist())
+            m = moves.setdefault(body, [0.0, 0.0, 0.0])
+            m[0] += dx
+            m[1] += dy
+            m[2] += dth
+        for body, (dx, dy, dth) in moves.items():
+            b = self.built.bodies[body]
+            b.angle = b.angle + dth  # about the centre of gravity
+            px, py = b.position
+            b.position = (px + dx, py + dy)
+        return True
 
     def _placement(self, terrain: Terrain) -> tuple[float, float]:
         """Bottom-left corner: left edge at x = 11 m, lowest voxel 1 m above the ground.
@@ -218,9 +284,13 @@ class VSREnv(gymnasium.Env):
         self.action = np.zeros(self.robot.n_voxels)
         self._x0 = float(self.sensors.read_state()[:, COL_POS][self.built.corner_body].mean())
         self.sensors.predict()
-        self._update_springs()
+        if self._kernel is not None:
+            self._kernel.rest(self.action)
+            self._kernel.springs()
+        else:
+            self._update_springs()
         self._advance()
-        obs = self.sensors.sense()
+        obs = self._after_step()
         self._x = self.sensors.x_sum() * self._inv_n
         return obs, self._info(terrain=self.terrain.name)
 
@@ -229,6 +299,14 @@ class VSREnv(gymnasium.Env):
         s = self.sensors
         self._soft.parameters(s.corner_rot, s.corner_origin, self._fields[1:])
         self._writer.write(self._fields)
+
+    def _after_step(self) -> np.ndarray:
+        """dyn4j's continuous collision pass, then sense (with the kernel: and the springs)."""
+        s = self.sensors
+        s.predict()
+        if self._ccd is not None and self._toi():
+            s.predict()
+        return s.sense(predicted=True)
 
     def _advance(self) -> None:
         h = DT / SUBSTEPS
@@ -261,19 +339,18 @@ class VSREnv(gymnasium.Env):
         if not math.isfinite(np.add.reduce(a)):
             a = np.nan_to_num(a, nan=0.0)
         self.action = a
-        # rest − (rest − min)·f⁺ − (max − rest)·f⁻, f⁺ = max(f, 0), f⁻ = min(f, 0): one term
-        # is an exact 0, so this is rest − (rest − min)·f or rest + (max − rest)·(−f).
-        pm = self._pm
-        np.maximum(a, 0.0, out=pm[:, 0])
-        np.minimum(a, 0.0, out=pm[:, 1])
-        d = self._rest_rows
-        np.matmul(pm, self._span, out=d)
-        np.subtract(self._rest, d, out=d)
-        self._update_springs()
+        if self._kernel is not None:  # rest lengths; k and c' came with the last reading
+            self._kernel.rest(a)
+        else:
+            # rest − ((rest − min)·f⁺ + (max − rest)·f⁻), f⁺ = max(f, 0), f⁻ = min(f, 0): one
+            # term is an exact 0, so this is rest − (rest − min)·f or rest + (max − rest)·(−f).
+            fp, fm = np.maximum(a, 0.0)[:, None], np.minimum(a, 0.0)[:, None]
+            self._rest_rows[:] = self._rest - (self._span[0] * fp + self._span[1] * fm)
+            self._update_springs()
         x_before = self._x
         self._advance()
         self._steps += 1
-        obs = self.sensors.sense()
+        obs = self._after_step()
         x = self.sensors.x_sum() * self._inv_n
         if not math.isfinite(x):  # the physics blew up: end the episode, keep the last x
             obs = np.nan_to_num(obs, nan=0.5, posinf=1.0, neginf=0.0)
