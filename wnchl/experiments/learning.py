@@ -376,7 +376,7 @@ def _cell(v: tuple[float, float, int] | None) -> str:
     if v is None:
         return "-"
     mean, std, n = v
-    return f"{mean:.0f} ± {std:.0f}" + ("" if n > 1 else " (1 run)")
+    return f"{mean:.0f} ± {std:.0f}" if n > 1 else f"{mean:.0f} (1 run)"
 
 
 def _progress_line(specs: Sequence[RunSpec], out: Path, elapsed: float | None) -> str:
@@ -412,7 +412,8 @@ def write_report(
     for r in rows:
         cells = [r["task"], r["model"], f"`{r['arm']}`", r["solution"], str(r["seeds"])]
         cells += [_cell(r[f"test@{m}"]) for m in marks]
-        cells += [str(r["evaluations"]), f"{r['wall_time'] / 60:.0f} min"]
+        wall = r["wall_time"]
+        cells += [str(r["evaluations"]), "-" if math.isnan(wall) else f"{wall / 60:.0f} min"]
         lines.append("| " + " | ".join(cells) + " |")
     drop = ("task", "model", "mw", "seed")
     arms = {s.arm.name: {k: v for k, v in s.values(budget).items() if k not in drop} for s in specs}
