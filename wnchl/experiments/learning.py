@@ -61,6 +61,11 @@ ARMS: dict[str, dict[str, Any]] = {
 SCREEN_ARMS = ("es1", "es2-500", "es2-100", "pgpe", "openai-es", "sep-cmaes", "pgpe-raw")
 # The screen and confirm task; transfer targets: (task, model, mw).
 STUDY_TASK = ("ant-medium", "nchl", None)
+# The paper's test scores (ES2, 500 x 500 = 250 000 evaluations), drawn on the curves.
+PAPER = {
+    "ant-medium nchl": (1148.0, "paper, ES2 250k evals: 1148"),
+    "ant-high nchl": (1216.0, "paper, ES2 250k evals: 1216"),
+}
 TRANSFER = (
     ("ant-high", "nchl", None),
     ("ant-medium", "wnchl", 2),
@@ -444,7 +449,9 @@ def write_report(
     try:
         from wnchl.experiments.plots import score_curves
 
-        score_curves(groups, Path(out) / f"{stage}.png", title=f"learning study: {stage}")
+        score_curves(
+            groups, Path(out) / f"{stage}.png", title=f"learning study: {stage}", refs=PAPER
+        )
     except WnchlError as exc:  # no matplotlib: the tables are still written
         print(f"no figure: {exc}")
     return path

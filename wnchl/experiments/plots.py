@@ -171,9 +171,16 @@ def boxes(
     return _save(fig, path)
 
 
-def score_curves(groups: dict[str, dict[str, Any]], path: Path, *, title: str = "") -> Path:
+def score_curves(
+    groups: dict[str, dict[str, Any]],
+    path: Path,
+    *,
+    title: str = "",
+    refs: Mapping[str, tuple[float, str]] | None = None,
+) -> Path:
     """Test score vs evaluations, mean ± std over seeds: one panel per (task, net), one
-    line per arm. ``groups``: as :func:`wnchl.experiments.learning.collect` returns."""
+    line per arm. ``groups``: as :func:`wnchl.experiments.learning.collect` returns.
+    ``refs``: per panel ("task net"), a horizontal reference line (value, label)."""
     plt = pyplot()
     panels: dict[str, list[dict[str, Any]]] = {}
     for g in groups.values():
@@ -197,8 +204,13 @@ def score_curves(groups: dict[str, dict[str, Any]], path: Path, *, title: str = 
             m = np.array([np.mean(by_mark[k]) for k in x])
             s = np.array([np.std(by_mark[k]) for k in x])
             c = cmap(i % 10)
-            ax.plot(x, m, color=c, lw=1.6, marker=".", label=f"{g['arm']} ({len(g['seeds'])})")
+            runs = sum(1 for recs in g["seeds"].values() if recs)
+            label = f"{g['arm']} ({runs} run{'s' if runs != 1 else ''})"
+            ax.plot(x, m, color=c, lw=1.6, marker=".", label=label)
             ax.fill_between(x, m - s, m + s, color=c, alpha=0.2, lw=0)
+        if refs and name in refs:
+            value, label = refs[name]
+            ax.axhline(value, color="0.4", ls="--", lw=1, label=label)
         ax.set_title(name, fontsize=10)
         ax.set_xlabel("evaluations (episodes)")
         ax.set_ylabel(f"test score: {_fitness_label(gs[0]['task'])}")
