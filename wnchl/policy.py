@@ -22,7 +22,7 @@ from wnchl.fixedpoint.models import FixedHL, FixedNcHL, FixedWNcHL
 from wnchl.limits import check_mw, check_net_size, check_seed, real
 from wnchl.models import HL, ControllerOptions, NcHL, WNcHL
 from wnchl.models.bounds import check_rules
-from wnchl.models.options import check_input_activation
+from wnchl.models.options import check_dtype, check_input_activation
 from wnchl.nets import Net, check_model, check_sizes, genome_to_table, table_to_genome
 from wnchl.policyfile import FORMAT, VERSION, as_path, policy_kwargs, read_policy_file
 from wnchl.vocab import ACTIVATION_DTYPES, ARITHMETICS, FIXED_ACTIVATION_DTYPES, W0_INITS, choose
@@ -75,7 +75,7 @@ class Policy:
     ) -> ControllerOptions:
         """The controller options of this policy at a given precision, storage, arithmetic."""
         return ControllerOptions(
-            dtype=dtype,
+            dtype=check_dtype(dtype),
             input_activation=self.input_activation,
             activation_dtype=default_activation_dtype(arithmetic, activation_dtype),
             arithmetic=arithmetic,
@@ -152,7 +152,8 @@ def arithmetic_of(
     it was trained with (``meta``, written by ``wnchl train``), else float."""
     meta = policy.meta if isinstance(policy.meta, dict) else {}
     if arithmetic is None:
-        arithmetic = meta.get("arithmetic") if meta.get("arithmetic") in ARITHMETICS else "float"
+        stored = meta.get("arithmetic")
+        arithmetic = stored if isinstance(stored, str) and stored in ARITHMETICS else "float"
         if activation_dtype is None and isinstance(meta.get("activation_dtype"), str):
             activation_dtype = meta["activation_dtype"]
     choose("arithmetic", arithmetic, ARITHMETICS)
@@ -215,7 +216,7 @@ def _build(
         fcls = FixedNcHL if p.model == "nchl" else FixedHL
         return fcls(p.sizes, rules, options, batched=batched)
     if p.model == "wnchl":
-        return WNcHL(p.sizes, rules, options, mw=p.mw, batched=batched)
+        return WNcHL(p.sizes, rules, options, mw=check_mw(p.mw, "WNcHL window M_w"), batched=batched)
     cls = NcHL if p.model == "nchl" else HL
     return cls(p.sizes, rules, options, batched=batched)
 

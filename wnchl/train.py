@@ -193,6 +193,7 @@ def _check_value(key: str, value: Any) -> Any:
     if not isinstance(value, want):
         raise ConfigError(f"config key {key!r} must be {ann}, got {value!r}")
     if ann == "float":
+        assert isinstance(value, (int, float))  # _TYPES["float"], checked just above
         value = float(value)
         if not math.isfinite(value):
             raise ConfigError(f"config key {key!r} must be finite, got {value!r}")

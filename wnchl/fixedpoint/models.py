@@ -382,8 +382,15 @@ class FixedNcHL(FixedWeighted):
 
     model = "nchl"
 
-    def __init__(self, *args, **kw) -> None:  # noqa: ANN002, ANN003 (FixedWeighted's)
-        super().__init__(*args, **kw)
+    def __init__(
+        self,
+        sizes: tuple[int, ...],
+        rules: np.ndarray,
+        options: ControllerOptions,
+        *,
+        batched: bool = False,
+    ) -> None:
+        super().__init__(sizes, rules, options, batched=batched)
         self.q = neuron_rules(self.rules, self.net, self.fmt)
         self.reset()
 
@@ -415,8 +422,15 @@ class FixedHL(FixedWeighted):
 
     model = "hl"
 
-    def __init__(self, *args, **kw) -> None:  # noqa: ANN002, ANN003 (FixedWeighted's)
-        super().__init__(*args, **kw)
+    def __init__(
+        self,
+        sizes: tuple[int, ...],
+        rules: np.ndarray,
+        options: ControllerOptions,
+        *,
+        batched: bool = False,
+    ) -> None:
+        super().__init__(sizes, rules, options, batched=batched)
         self.q = synapse_rules(self.rules, self.fmt)
         self.reset()
 

@@ -96,7 +96,7 @@ class WNcHL(PlasticBase):
         is rebuilt, so the next steps equal those of the controller the state came from.
         """
         w = np.asarray(window, dtype=self.dtype)
-        want = (self.mw, self.net.n_neurons)
+        want: tuple[int, ...] = (self.mw, self.net.n_neurons)
         if self.batched:
             want = (self.population, *want)
         if w.shape != want:

@@ -29,6 +29,7 @@ the reference and the fallback, and the tests check that both give the same bits
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -423,7 +424,7 @@ class RobotCCD:
         quads: list[tuple],
         corner_body: list[list[int]],
         corner_centre: list[list[tuple[float, float]]],
-        cog: list[tuple[float, float]],
+        cog: list[tuple[float, ...]],
         mass: list[float],
         moment: list[float],
         h: float,
@@ -491,13 +492,15 @@ class RobotCCD:
         if n >= 0:
             self.touching[square, quad] = n
 
-    def events(self, rows: list[tuple[float, ...]]) -> list[tuple[int, tuple]]:
-        """(square, new transform) for every square with an impact this step.
+    def events(self, rows: np.ndarray | list[list[float]]) -> list[tuple[int, tuple, tuple]]:
+        """(square, predicted transform, new transform) for every square with an impact
+        this step.
 
-        ``rows[k]``: (angle, origin x, origin y, cog vx, cog vy, ω) of corner row k's body.
+        ``rows[k]``: (angle, origin x, origin y, cog vx, cog vy, ω) of corner row k's body
+        (the kernel takes the (rows, 6) array, the Python reference its ``tolist()``).
         """
         if self._kernel is not None:
-            return self._events_c(rows)
+            return self._events_c(self._kernel, rows)
         h = self.h
         out = []
         touching = self.touching.tolist()
@@ -511,8 +514,10 @@ class RobotCCD:
                 out.append((s, t1, solve_toi(moved, SQUARE_INV_M, SQUARE_INV_I, toi)))
         return out
 
-    def _events_c(self, rows: np.ndarray) -> list[tuple[int, tuple]]:
-        ffi, lib = self._kernel
+    def _events_c(
+        self, kern: tuple[Any, Any], rows: np.ndarray | list[list[float]]
+    ) -> list[tuple[int, tuple, tuple]]:
+        ffi, lib = kern
         if rows is not self._rows:  # the env passes the same state buffer every step
             rows = np.ascontiguousarray(rows, dtype=np.float64)
             self._rows, self._rows_ptr = rows, ffi.cast("double *", ffi.from_buffer(rows))
@@ -522,7 +527,19 @@ class RobotCCD:
             return []
         return [(int(o[0]), tuple(o[1:7].tolist()), tuple(o[7:13].tolist())) for o in out[:n]]
 
-    def _sweep(self, a, x, y, vx, vy, w, body, ox, oy, h):
+    def _sweep(
+        self,
+        a: float,
+        x: float,
+        y: float,
+        vx: float,
+        vy: float,
+        w: float,
+        body: int,
+        ox: float,
+        oy: float,
+        h: float,
+    ) -> tuple[tuple, tuple, tuple[float, float], float]:
         cos, sin = math.cos(a), math.sin(a)
         cx = x + (cos * ox - sin * oy)
         cy = y + (sin * ox + cos * oy)
@@ -537,7 +554,9 @@ class RobotCCD:
         t1 = (c1, -s1, s1, c1, cx + h * sx, cy + h * sy)
         return t0, t1, (sx * h, sy * h), w * h
 
-    def share(self, square: int, t1: tuple, new: tuple, rows) -> tuple[int, float, float, float]:
+    def share(
+        self, square: int, t1: tuple, new: tuple, rows: list[list[float]]
+    ) -> tuple[int, float, float, float]:
         """(body, Δx, Δy, Δθ) of the body's predicted state for one square's correction."""
         row, body, _ = self.squares[square]
         dx, dy = new[4] - t1[4], new[5] - t1[5]

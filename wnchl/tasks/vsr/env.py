@@ -148,7 +148,7 @@ class VSREnv(gymnasium.Env):
             self._terrain_cache[name] = t
         return t
 
-    def _build(self, terrain: Terrain) -> None:
+    def _build(self, terrain: Terrain) -> BuiltRobot:
         # A fresh space each episode: chipmunk keeps warm-start impulses and contact
         # caches in its objects, so reusing them would make episodes depend on history.
         space = pymunk.Space()
@@ -175,7 +175,7 @@ class VSREnv(gymnasium.Env):
         space.add(*quads)
         built = build_robot(space, self.robot, self._placement(terrain), DT / SUBSTEPS)
         self.sensors.attach(space, built)
-        self._ccd = None
+        self._ccd: _ccd.RobotCCD | None = None
         if CCD:
             self._ccd = _ccd.RobotCCD(
                 _ccd.ground_quads(xs, ys, GROUND_DEPTH),
@@ -187,8 +187,9 @@ class VSREnv(gymnasium.Env):
                 DT,
                 use_kernel=self.use_kernel,
             )
-            self._quad_index = {q: k for k, q in enumerate(quads)}
-            self._square_index = {
+            # Keyed by the shapes the collision callbacks see (arbiter.shapes).
+            self._quad_index: dict[pymunk.Shape, int] = {q: k for k, q in enumerate(quads)}
+            self._square_index: dict[pymunk.Shape, int] = {
                 built.corner_shapes[i][c]: 4 * i + k
                 for i in range(len(built.corner_shapes))
                 for k, c in enumerate(_ccd.JAVA_CORNERS)
@@ -209,11 +210,12 @@ class VSREnv(gymnasium.Env):
         self._rest_rows[:] = self._rest
         space.step(0.0)  # pymunk's own first-step checks (masses, moments); advances nothing
         # The compiled per-step kernel (same bits as the numpy reference), when there is one.
-        self._kernel = None
+        self._kernel: kernel.StepKernel | None = None
         kern = kernel.load() if self.use_kernel and self._writer.fast else None
         if kern is not None:
             self._kernel = kernel.StepKernel(kern, self.sensors, self._soft, self._writer, self)
         self.sensors.kernel = self._kernel
+        return built
 
     def _on_begin(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
         self.sensors.on_begin(arbiter, space, data)
@@ -233,19 +235,20 @@ class VSREnv(gymnasium.Env):
             if sq is not None and q is not None:
                 self._ccd.contact(sq, q, -1)
 
-    def _toi(self) -> bool:
+    def _toi(self, ccd: _ccd.RobotCCD) -> bool:
         """dyn4j's TOI pass on the state just predicted; True if it moved a body."""
         rows = self.sensors._cs
-        events = self._ccd.events(rows if self._ccd._kernel is not None else rows.tolist())
+        events = ccd.events(rows if ccd._kernel is not None else rows.tolist())
         if not events:
             return False
         moves: dict[int, list[float]] = {}
         for sq, t1, new in events:
-            body, dx, dy, dth = self._ccd.share(sq, t1, new, rows.tolist())
+            body, dx, dy, dth = ccd.share(sq, t1, new, rows.tolist())
             m = moves.setdefault(body, [0.0, 0.0, 0.0])
             m[0] += dx
             m[1] += dy
             m[2] += dth
+        assert self.built is not None  # stepping: the world is built
         for body, (dx, dy, dth) in moves.items():
             b = self.built.bodies[body]
             b.angle = b.angle + dth  # about the centre of gravity
@@ -279,10 +282,11 @@ class VSREnv(gymnasium.Env):
         if seed is None:
             seed = int(self.np_random.integers(2**31))
         name = (options or {}).get("terrain", self.terrain_name)
-        self._build(self._terrain_for(str(name), int(seed)))
+        terrain = self._terrain_for(str(name), int(seed))
+        built = self._build(terrain)
         self._steps = 0
         self.action = np.zeros(self.robot.n_voxels)
-        self._x0 = float(self.sensors.read_state()[:, COL_POS][self.built.corner_body].mean())
+        self._x0 = float(self.sensors.read_state()[:, COL_POS][built.corner_body].mean())
         self.sensors.predict()
         if self._kernel is not None:
             self._kernel.rest(self.action)
@@ -292,7 +296,7 @@ class VSREnv(gymnasium.Env):
         self._advance()
         obs = self._after_step()
         self._x = self.sensors.x_sum() * self._inv_n
-        return obs, self._info(terrain=self.terrain.name)
+        return obs, self._info(terrain=terrain.name)
 
     def _update_springs(self) -> None:
         """dyn4j's stiffness and damping for the current geometry, written with the rest lengths."""
@@ -304,12 +308,14 @@ class VSREnv(gymnasium.Env):
         """dyn4j's continuous collision pass, then sense (with the kernel: and the springs)."""
         s = self.sensors
         s.predict()
-        if self._ccd is not None and self._toi():
+        ccd = self._ccd
+        if ccd is not None and self._toi(ccd):
             s.predict()
         return s.sense(predicted=True)
 
     def _advance(self) -> None:
         h = DT / SUBSTEPS
+        assert self.space is not None  # reset built it (step checks)
         space = self.space._space
         step = _cp.cpSpaceStep
         # pymunk's Space.step only adds deferred add/remove and post-step work around
@@ -368,7 +374,7 @@ class VSREnv(gymnasium.Env):
             **extra,
         }
 
-    def render(self) -> np.ndarray | None:  # type: ignore[override]
+    def render(self) -> np.ndarray | None:
         """``rgb_array``: the current frame (:func:`wnchl.tasks.vsr.render.draw_frame`),
         (height, width, 3) uint8; None otherwise or before the first reset."""
         if self.render_mode != "rgb_array" or self.space is None:
@@ -390,10 +396,13 @@ class VSREnv(gymnasium.Env):
         profile's second and last-but-one points) are left out: "under" means little
         on a near-vertical wall.
         """
-        pts = []
+        if self.built is None or self.terrain is None:
+            raise WnchlError("VSREnv.ground_clearance called before reset")
+        pts: list[tuple[float, ...]] = []
         for shapes in self.built.corner_shapes:
             for shape in shapes:
                 body = shape.body
+                assert body is not None  # every corner square is on its body
                 pts.extend(tuple(body.local_to_world(v)) for v in shape.get_vertices())
         p = np.array(pts)
         xs = self.terrain.xs

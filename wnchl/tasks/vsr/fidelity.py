@@ -37,6 +37,7 @@ def run_gait(
     task = make_task(f"vsr-{shape}-low", terrain="flat", episode_steps=steps)
     ctrl = make_baseline(f"phasesin:f={f},phi={phi},a=1", task)
     env = task.make_env(0)
+    assert isinstance(env, vsr_env.VSREnv)  # a vsr task's env
     saved = vsr_env.PLACE_X
     vsr_env.PLACE_X = saved + offset
     try:

@@ -27,11 +27,15 @@ MASS = (40, 40, 40)
 RAY = (0, 160, 0)
 
 
-def _lerp(c0: tuple, c1: tuple, t: float) -> tuple[int, int, int]:
-    return tuple(int(round(a + (b - a) * t)) for a, b in zip(c0, c1, strict=True))
+Colour = tuple[int, int, int]
 
 
-def _voxel_colour(value: float, mode: str) -> tuple[int, int, int]:
+def _lerp(c0: Colour, c1: Colour, t: float) -> Colour:
+    (r0, g0, b0), (r1, g1, b1) = c0, c1
+    return round(r0 + (r1 - r0) * t), round(g0 + (g1 - g0) * t), round(b0 + (b1 - b0) * t)
+
+
+def _voxel_colour(value: float, mode: str) -> Colour:
     if mode == "area":  # area ratio 0.775 → red, 1 → white, 1.225 → blue
         value = float(np.clip((1.0 - value) / 0.225, -1.0, 1.0))
     white, red, blue = (235, 235, 235), (215, 60, 50), (50, 90, 215)
@@ -47,19 +51,21 @@ def draw_frame(
     label: str = "",
 ) -> Image.Image:
     """Draw the env's current state; ``scale`` in pixels per metre."""
+    t, built = env.terrain, env.built
+    if t is None or built is None:
+        raise WnchlError("draw_frame: the env has no world yet (reset it first)")
     w, h = int(VIEW_W * scale), int(VIEW_H * scale)
     s = env.sensors
     cx = float(s.centres[:, 0].mean())
     # Follow the robot in x; keep the ground under it near the bottom of the frame.
     x0 = cx - VIEW_W / 2
-    y0 = min(float(env.terrain.height_at(cx)), float(s.corners[..., 1].min())) - 4.0
+    y0 = min(float(t.height_at(cx)), float(s.corners[..., 1].min())) - 4.0
 
     def px(x: float, y: float) -> tuple[float, float]:
         return ((x - x0) * scale, h - (y - y0) * scale)
 
     img = Image.new("RGB", (w, h), SKY)
     d = ImageDraw.Draw(img)
-    t = env.terrain
     keep = (t.xs >= x0 - 100) & (t.xs <= x0 + VIEW_W + 100)
     idx = np.flatnonzero(keep)
     if len(idx):
@@ -74,9 +80,10 @@ def draw_frame(
             fill=_voxel_colour(float(values[i]), colour),
             outline=(90, 90, 90),
         )
-    for shapes in env.built.corner_shapes:
+    for shapes in built.corner_shapes:
         for shape in shapes:
             body = shape.body
+            assert body is not None  # every corner square is on its body
             d.polygon([px(*body.local_to_world(v)) for v in shape.get_vertices()], fill=MASS)
     if lidar:
         for (sx, sy), (ex, ey) in s.lidar_rays():

@@ -16,6 +16,7 @@ guard this).
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pymunk
@@ -24,6 +25,9 @@ from pymunk._chipmunk_cffi import ffi, lib
 
 from wnchl.tasks.vsr.robot import SENSOR_ORDER, RobotSpec
 from wnchl.tasks.vsr.voxel import BL, BR, GROUND_CATEGORY, SIDE, TL, TR, BuiltRobot
+
+if TYPE_CHECKING:
+    from wnchl.tasks.vsr.kernel import StepKernel
 
 TOUCH_INTERVAL = 0.25  # s: Average(Touch, 0.25)
 VELOCITY_INTERVAL = 0.5  # s: Average(Velocity, 0.5)
@@ -56,7 +60,7 @@ _QUIET = {"invalid": "ignore", "divide": "ignore"}  # NaN state: the env ends th
 def observation_index(robot: RobotSpec) -> np.ndarray:
     """Observation order as flat indices into the (N, 7) table ``[a, t, vx, vy, l1, l2, l3]``."""
     col = {"a": (0,), "t": (1,), "v": (2, 3), "l": (4, 5, 6)}
-    idx = []
+    idx: list[int] = []
     for i, cell in enumerate(robot.sensors):
         for s in SENSOR_ORDER:
             if s in cell:
@@ -125,6 +129,7 @@ class SensorBank:
         self._batch.floatArray = self._buffer._float_arr
         self._batch.intArray = self._buffer._int_arr
         self._raw_ptr = None
+        self._raw_num = 0
         self.lidar_filter = pymunk.ShapeFilter(mask=GROUND_CATEGORY)
         # Direct C calls for the lidar: pymunk's wrapper builds result objects per ray.
         # Rays' ends and results live in C arrays that numpy views write and read.
@@ -155,7 +160,7 @@ class SensorBank:
         self._u[:, 0] = 1.0
         self._pre_a = np.zeros(n)
         self._cols = np.array([COL_ANGLE, COL_POS, COL_POS + 1, COL_VEL, COL_VEL + 1, COL_W])
-        self.kernel = None  # a kernel.StepKernel: the compiled path (same bits)
+        self.kernel: StepKernel | None = None  # a kernel.StepKernel: the compiled path (same bits)
 
     def attach(self, space: pymunk.Space, built: BuiltRobot) -> None:
         """Bind to a freshly built robot and clear the windows."""
@@ -174,11 +179,11 @@ class SensorBank:
             (built.corner_centre - cog[built.corner_body]).reshape(-1, 2)
         )
         # Corner row of each body (its first appearance), for the springs.
-        first = {}
+        first: dict[int, int] = {}
         for r, b in enumerate(built.corner_body.ravel().tolist()):
             first.setdefault(b, r)
         self.body_corner_row = np.array([first[b] for b in range(len(built.bodies))], np.intp)
-        self._shape_voxel = {s: i for i, shapes in enumerate(built.corner_shapes) for s in shapes}
+        self._shape_voxel: dict[pymunk.Shape, int] = {s: i for i, shapes in enumerate(built.corner_shapes) for s in shapes}
         self._contacts = np.zeros(self.n)  # ground contacts per voxel (float: no cast per step)
         self._count = 0
         self._touch[:] = 0.0

@@ -231,8 +231,8 @@ def build_robot(
                     math.inf,
                 )
             )
-    for c in springs + joints:
-        c.collide_bodies = False
+    for constraint in springs + joints:
+        constraint.collide_bodies = False
     space.add(*springs, *joints)
     cog = np.array([complex(*b.center_of_gravity) for b in bodies])
     soft = SoftSprings(
