@@ -13,15 +13,8 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 PYDIRS := wnchl tests bench codegen tools
-# Type-checked so far (the C side, the strategies / checkpoints / study; the rest of wnchl
-# is being changed in parallel).
-# codegen/ and c_runtime/ are checked as packages of their own (see pyproject.toml).
-MYPY_WNCHL := wnchl/cbridge.py wnchl/export.py wnchl/checks wnchl/targets \
-	wnchl/commands/export.py wnchl/commands/verify.py wnchl/demo.py \
-	wnchl/progress.py wnchl/commands/flags.py wnchl/tasks/signals.py wnchl/tasks/ant_signals.py \
-	wnchl/provenance.py wnchl/trackers.py wnchl/gym_envs.py \
-	wnchl/es wnchl/checkpoint.py wnchl/experiments/learning.py wnchl/experiments/marks.py \
-	wnchl/zoo wnchl/recipes wnchl/commands/zoo.py
+# mypy checks the whole wnchl package; codegen/ and c_runtime/ are checked as packages of
+# their own (see pyproject.toml).
 
 test: lint
 	$(BIN)/python -m pytest -q
@@ -29,7 +22,7 @@ test: lint
 lint: $(STAMP)
 	$(BIN)/ruff check $(PYDIRS)
 	$(BIN)/ruff format --check $(PYDIRS)
-	$(BIN)/mypy $(MYPY_WNCHL)
+	$(BIN)/mypy wnchl
 	$(BIN)/mypy codegen c_runtime
 
 bench: $(STAMP)

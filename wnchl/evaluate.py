@@ -12,12 +12,18 @@ from __future__ import annotations
 import importlib
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from wnchl.errors import WnchlError
 from wnchl.seeding import STREAM_EPISODE, STREAM_EVAL, seed_for
+
+if TYPE_CHECKING:
+    from wnchl.policy import Policy
+    from wnchl.progress import Progress
+    from wnchl.tasks.base import Env, Task
+    from wnchl.tasks.runner import Controller, ControllerSource
 
 
 @dataclass(frozen=True)
@@ -55,14 +61,14 @@ class EvalSpec:
     task_kwargs: dict[str, Any] = field(default_factory=dict)
     plugins: tuple[str, ...] = ()
 
-    def make_task(self) -> Any:
+    def make_task(self) -> Task:
         from wnchl.tasks.base import make_task
 
         for mod in self.plugins:
             importlib.import_module(mod)
         return make_task(self.task, **self.task_kwargs)
 
-    def policy_kwargs(self, task: Any) -> dict[str, Any]:
+    def policy_kwargs(self, task: Task) -> dict[str, Any]:
         eta = self.eta if self.eta is not None else task.fixed_eta
         return dict(
             model=self.model,
@@ -97,15 +103,15 @@ class Evaluator:
         self.spec = spec
         self.task = spec.make_task()
         self._pkw = spec.policy_kwargs(self.task)
-        self._env: Any = None
+        self._env: Env | None = None
 
     @property
-    def env(self) -> Any:
+    def env(self) -> Env:
         if self._env is None:
             self._env = self.task.make_env(self.spec.env_seed)
         return self._env
 
-    def policy(self, genome: np.ndarray) -> Any:
+    def policy(self, genome: np.ndarray) -> Policy:
         import wnchl
 
         return wnchl.policy_from_genome(np.asarray(genome, dtype=np.float64), **self._pkw)
@@ -204,9 +210,13 @@ class PolicyScorer:
     """One agent (a policy, or a controller / baseline), one task and one env, reused
     across episodes; calling it with a seed runs one episode and returns its fitness."""
 
-    def __init__(self, task: Any, agent: Any, max_steps: int | None) -> None:
+    def __init__(
+        self, task: Task, agent: ControllerSource | Controller, max_steps: int | None
+    ) -> None:
+        from wnchl.tasks.runner import as_controller
+
         self.task = task
-        self.ctrl = agent.controller() if hasattr(agent, "controller") else agent
+        self.ctrl = as_controller(agent)
         self.limit = max_steps if max_steps is not None else task.max_steps
         self.env = task.make_env(0)
 
@@ -229,13 +239,13 @@ def _score(scorer: PolicyScorer, seed: int) -> float:
 
 
 def evaluate_policy(
-    agent: Any,
-    task: Any,
+    agent: ControllerSource | Controller,
+    task: Task,
     seeds: list[int],
     *,
     workers: int = 1,
     max_steps: int | None = None,
-    progress: Any = None,
+    progress: Progress | None = None,
 ) -> np.ndarray:
     """Fitness of ``agent`` (a policy, or a controller / baseline) in one episode per seed.
 

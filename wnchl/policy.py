@@ -216,7 +216,8 @@ def _build(
         fcls = FixedNcHL if p.model == "nchl" else FixedHL
         return fcls(p.sizes, rules, options, batched=batched)
     if p.model == "wnchl":
-        return WNcHL(p.sizes, rules, options, mw=check_mw(p.mw, "WNcHL window M_w"), batched=batched)
+        mw = check_mw(p.mw, "WNcHL window M_w")  # a Policy built by hand may lack one
+        return WNcHL(p.sizes, rules, options, mw=mw, batched=batched)
     cls = NcHL if p.model == "nchl" else HL
     return cls(p.sizes, rules, options, batched=batched)
 

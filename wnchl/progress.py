@@ -18,9 +18,14 @@ from __future__ import annotations
 
 import sys
 import time
-from typing import IO, Any
+from typing import IO, TYPE_CHECKING, Any
 
 from wnchl.vocab import PROGRESS, choose
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from wnchl.tasks.runner import Controller
 
 
 def resolve(mode: str, stream: IO[str] | None = None) -> str:
@@ -141,7 +146,7 @@ class Ticking:
     """A controller that advances ``progress`` by one unit per ``step`` (and is otherwise
     the controller it wraps: attributes such as ``activations`` pass through)."""
 
-    def __init__(self, controller: Any, progress: Progress | None) -> None:
+    def __init__(self, controller: Controller, progress: Progress | None) -> None:
         self._ctrl = controller
         self._progress = progress
 
@@ -152,7 +157,7 @@ class Ticking:
     def reset(self) -> None:
         self._ctrl.reset()
 
-    def step(self, obs: Any) -> Any:
+    def step(self, obs: np.ndarray) -> np.ndarray:
         action = self._ctrl.step(obs)
         if self._progress is not None:
             self._progress.update()

@@ -40,12 +40,15 @@ import re
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, TYPE_CHECKING, Any
 
 from wnchl import provenance
 from wnchl.checkpoint import CHECKPOINT, OLD_PICKLE
 from wnchl.errors import RunDirError, WnchlError
 from wnchl.fileio import atomic_write
+
+if TYPE_CHECKING:
+    from wnchl.policy import Policy
 
 LOCK = "run.lock"
 CONFIG_JSON = "config.json"
@@ -330,7 +333,7 @@ class RunDir:
         else:
             atomic_write(self.path / CHECKPOINT, data)
 
-    def write_best(self, policy: Any) -> None:
+    def write_best(self, policy: Policy) -> None:
         crash_point()
         policy.save(self.path / BEST)
 

@@ -22,7 +22,7 @@ import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -43,6 +43,9 @@ from wnchl.rundir import (  # noqa: F401 - the run file names are part of this m
 )
 from wnchl.trackers import Trackers, check_installed
 from wnchl.vocab import ACTIVATION_DTYPES, ARITHMETICS, FIXED_ACTIVATION_DTYPES, MODELS
+
+if TYPE_CHECKING:
+    from wnchl.policy import Policy
 
 DEFAULT_GENS = 500
 # Keys that only stop a run earlier or later: a resume may change them (to extend a run).
@@ -674,7 +677,7 @@ def _loop(
     )
 
 
-def _best_policy(book: dict[str, Any], setup: _Setup) -> Any:
+def _best_policy(book: dict[str, Any], setup: _Setup) -> Policy:
     import wnchl
     from wnchl.policy import default_activation_dtype
 

@@ -16,7 +16,7 @@ bound then applies alone).
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -24,6 +24,7 @@ from wnchl.nets import Net
 
 if TYPE_CHECKING:
     from wnchl.policy import Policy
+    from wnchl.tasks.runner import Controller
 
 
 def _permutation(net: Net, seed: int) -> np.ndarray:
@@ -75,7 +76,7 @@ def reordered(policy: Policy, seed: int = 12345) -> Policy | None:
 class _BatchOfOne:
     """A population-batched controller of one member behind the single interface."""
 
-    def __init__(self, ctrl: Any) -> None:
+    def __init__(self, ctrl: Controller) -> None:
         self.ctrl = ctrl
         self.n_in, self.n_out = ctrl.n_in, ctrl.n_out
 
@@ -86,7 +87,7 @@ class _BatchOfOne:
         return np.asarray(self.ctrl.step(np.asarray(obs)[None]))[0]
 
 
-def floor_controller(policy: Policy, dtype: Any) -> Any:
+def floor_controller(policy: Policy, dtype: object) -> Controller:
     """A Python controller of ``policy`` whose sums run in another order."""
     import wnchl
 

@@ -33,13 +33,13 @@ from wnchl.checks.compare import (
 from wnchl.export import to_cmodel
 from wnchl.targets import Target, TargetError, TargetSize, get_target, measure, run_on_target
 from wnchl.tasks.base import Task, make_task
-from wnchl.tasks.runner import rollout, run_episode
+from wnchl.tasks.runner import Controller, rollout, run_episode
 
 if TYPE_CHECKING:
     from wnchl.policy import Policy
 
 
-def _controller(policy: Policy, dtype: str, activation_dtype: str, arithmetic: str) -> Any:
+def _controller(policy: Policy, dtype: str, activation_dtype: str, arithmetic: str) -> Controller:
     if arithmetic == "fixed":
         return policy.controller(arithmetic="fixed", activation_dtype=activation_dtype)
     return policy.controller(np.dtype(dtype), activation_dtype=activation_dtype)
@@ -297,7 +297,7 @@ class _Beside:
     """Drives the simulator with ``chip`` while a Python controller sees the same
     observations: their actions are compared step by step."""
 
-    def __init__(self, chip: Any, py: Any, ref: Any | None) -> None:
+    def __init__(self, chip: Controller, py: Controller, ref: Controller | None) -> None:
         self.chip, self.py, self.ref = chip, py, ref
         self.n_in, self.n_out = chip.n_in, chip.n_out
 

@@ -18,12 +18,15 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from wnchl.errors import WnchlError
 from wnchl.train import CHECKPOINT, CONFIG_JSON, EXECUTION_KEYS, make_config, read_log, resume
+
+if TYPE_CHECKING:
+    from wnchl.tasks.runner import Controller, ControllerSource
 
 VSR_TASKS = tuple(f"vsr-{b}-{lvl}" for b in ("worm", "biped") for lvl in ("low", "medium", "high"))
 ANT_TASKS = ("ant-medium", "ant-high")
@@ -326,7 +329,12 @@ def test_task(
 
 
 def score_policy(
-    policy: Any, task: str, budget: Budget, ex: Execution, *, max_steps: int | None = None
+    policy: ControllerSource | Controller,
+    task: str,
+    budget: Budget,
+    ex: Execution,
+    *,
+    max_steps: int | None = None,
 ) -> np.ndarray:
     """Fitness of ``policy`` on each test episode of ``task``."""
     from wnchl.evaluate import evaluate_policy

@@ -16,7 +16,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -38,6 +38,9 @@ from wnchl.experiments.common import (
 from wnchl.experiments.stats import mannwhitneyu, mean_std
 from wnchl.tasks.base import fitness_label
 
+if TYPE_CHECKING:
+    from wnchl.policy import Policy
+
 
 @dataclass(frozen=True)
 class Settings:
@@ -48,7 +51,7 @@ class Settings:
     direct: bool = True  # also train WNcHL directly (step 3)
 
 
-def _scores(policy: Any, task: str, budget: Budget, ex: Execution) -> np.ndarray:
+def _scores(policy: Policy, task: str, budget: Budget, ex: Execution) -> np.ndarray:
     """RQ2's test scores: budget.rq2_test rollouts at the RQ2 episode limit."""
     from dataclasses import replace
 

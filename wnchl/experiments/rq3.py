@@ -17,7 +17,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -33,6 +33,10 @@ from wnchl.experiments.common import (
     write_report,
 )
 
+if TYPE_CHECKING:
+    from wnchl.policy import Policy
+    from wnchl.tasks.base import Task
+
 LAYERS = ("Input", "Pre-synaptic last layer", "Post-synaptic last layer")
 MODELS = ("HL", "NcHL", "HL-Random", "NcHL-Random")
 
@@ -46,7 +50,7 @@ class Settings:
     random_seed: int = 2024  # base seed of the random baselines
 
 
-def random_policy(model: str, task: Any, seed: int) -> Any:
+def random_policy(model: str, task: Task, seed: int) -> Policy:
     """HL-Random / NcHL-Random: every rule parameter (η too) U(-1, 1), W0 uniform."""
     import wnchl
     from wnchl.nets import Net

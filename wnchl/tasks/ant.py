@@ -65,7 +65,7 @@ import functools
 import math
 import os
 import sys
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium
 import numpy as np
@@ -76,6 +76,9 @@ from wnchl.errors import WnchlError
 from wnchl.limits import MAX_INT, integer
 from wnchl.tasks.ant_signals import ACTIONS, OBSERVATIONS
 from wnchl.tasks.base import Task, register_task
+
+if TYPE_CHECKING:
+    from wnchl.tasks.runner import Controller, ControllerSource
 
 DT = 0.0165  # one env step = one stepSimulation of 4 substeps of 0.0165/4 s
 MAX_STEPS = 1000
@@ -555,7 +558,7 @@ for _name in PRESETS:
 
 # -- rendering ---------------------------------------------------------------------------
 def render_frames(
-    controller: Any,
+    controller: Controller,
     env: AntEnv,
     *,
     steps: int,
@@ -609,7 +612,7 @@ def _grab(env: AntEnv, width: int, height: int) -> np.ndarray:
 
 
 def render_policy(
-    policy: Any,
+    policy: ControllerSource | Controller,
     task: Task | str,
     out: str | os.PathLike,
     *,
@@ -630,7 +633,9 @@ def render_policy(
         task = make_task(task)
     if seconds <= 0:
         raise WnchlError("render: --seconds must be positive")
-    ctrl = policy.controller() if hasattr(policy, "controller") else policy
+    from wnchl.tasks.runner import as_controller
+
+    ctrl = as_controller(policy)
     if getattr(ctrl, "n_in", OBS_SIZE) != OBS_SIZE or getattr(ctrl, "n_out", ACT_SIZE) != ACT_SIZE:
         raise WnchlError(
             f"render: the Ant needs a 28-input, 8-output controller, got "

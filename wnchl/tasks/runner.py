@@ -9,7 +9,7 @@ lockstep with one population-batched controller.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Literal, Protocol, overload
+from typing import Literal, Protocol, overload
 
 import numpy as np
 
@@ -30,6 +30,17 @@ class Controller(Protocol):
     def reset(self) -> None: ...
 
     def step(self, obs: np.ndarray) -> np.ndarray: ...
+
+
+class ControllerSource(Protocol):
+    """Anything that builds a fresh controller: a policy, a deployment, a compiled C library."""
+
+    def controller(self) -> Controller: ...
+
+
+def as_controller(agent: ControllerSource | Controller) -> Controller:
+    """``agent.controller()`` for a policy (anything with ``.controller()``), else ``agent``."""
+    return agent.controller() if hasattr(agent, "controller") else agent
 
 
 @dataclass
@@ -64,7 +75,7 @@ class _Recorder:
         self.pre: list[list[np.ndarray | None]] = []
         self.infos: list[dict] = []
 
-    def add(self, ctrl: Any, obs: np.ndarray, action: np.ndarray) -> None:
+    def add(self, ctrl: Controller, obs: np.ndarray, action: np.ndarray) -> None:
         self.obs.append(np.array(obs, dtype=np.float64, copy=True))
         self.act.append(np.array(action, dtype=np.float64, copy=True))
         acts = getattr(ctrl, "activations", None)
@@ -142,7 +153,7 @@ def run_episode(
 
 
 def run_population(
-    controller: Any,
+    controller: Controller,
     envs: list[Env],
     fitnesses: list[Fitness],
     *,
@@ -194,7 +205,7 @@ def run_population(
 
 @overload
 def rollout(
-    policy_or_controller: Any,
+    policy_or_controller: ControllerSource | Controller,
     task: Task | str,
     *,
     seed: int | None = ...,
@@ -205,7 +216,7 @@ def rollout(
 ) -> float: ...
 @overload
 def rollout(
-    policy_or_controller: Any,
+    policy_or_controller: ControllerSource | Controller,
     task: Task | str,
     *,
     seed: int | None = ...,
@@ -215,7 +226,7 @@ def rollout(
     max_steps: int | None = ...,
 ) -> tuple[float, EpisodeResult]: ...
 def rollout(
-    policy_or_controller: Any,
+    policy_or_controller: ControllerSource | Controller,
     task: Task | str,
     *,
     seed: int | None = 0,
@@ -233,11 +244,7 @@ def rollout(
     if isinstance(task, str):
         task = make_task(task)
     _check_rollout_args(policy_or_controller, task, seed, max_steps)
-    ctrl = (
-        policy_or_controller.controller()
-        if hasattr(policy_or_controller, "controller")
-        else policy_or_controller
-    )
+    ctrl = as_controller(policy_or_controller)
     own_env = env is None
     env = env if env is not None else task.make_env(seed)
     try:
@@ -256,7 +263,7 @@ def rollout(
     return (result.fitness, result) if record else result.fitness
 
 
-def _check_rollout_args(agent: Any, task: Any, seed: Any, max_steps: Any) -> None:
+def _check_rollout_args(agent: object, task: object, seed: object, max_steps: object) -> None:
     from wnchl.errors import ArgumentError
     from wnchl.limits import check_seed, integer
 

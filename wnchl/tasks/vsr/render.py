@@ -9,13 +9,13 @@ the robot's centre.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from PIL import Image, ImageDraw
 
 from wnchl.errors import WnchlError
 from wnchl.tasks.base import Task, make_task
+from wnchl.tasks.runner import Controller, ControllerSource, as_controller
 from wnchl.tasks.vsr.env import DT, VSREnv
 from wnchl.tasks.vsr.fitness import DisplacementFitness
 from wnchl.tasks.vsr.phasesin import is_baseline, make_baseline
@@ -93,18 +93,18 @@ def draw_frame(
     return img
 
 
-def _controller(policy_or_controller: Any, task: Task) -> Any:
+def _controller(
+    policy_or_controller: ControllerSource | Controller | str, task: Task
+) -> Controller:
     if isinstance(policy_or_controller, str):
         if not is_baseline(policy_or_controller):
             raise WnchlError(f"cannot render {policy_or_controller!r}: not a policy or baseline")
         return make_baseline(policy_or_controller, task)
-    if hasattr(policy_or_controller, "controller"):
-        return policy_or_controller.controller()
-    return policy_or_controller
+    return as_controller(policy_or_controller)
 
 
 def render_policy(
-    policy_or_controller: Any,
+    policy_or_controller: ControllerSource | Controller | str,
     task: Task | str,
     out: str | Path,
     *,

@@ -183,7 +183,9 @@ class SensorBank:
         for r, b in enumerate(built.corner_body.ravel().tolist()):
             first.setdefault(b, r)
         self.body_corner_row = np.array([first[b] for b in range(len(built.bodies))], np.intp)
-        self._shape_voxel: dict[pymunk.Shape, int] = {s: i for i, shapes in enumerate(built.corner_shapes) for s in shapes}
+        self._shape_voxel: dict[pymunk.Shape, int] = {
+            s: i for i, shapes in enumerate(built.corner_shapes) for s in shapes
+        }
         self._contacts = np.zeros(self.n)  # ground contacts per voxel (float: no cast per step)
         self._count = 0
         self._touch[:] = 0.0
