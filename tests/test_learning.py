@@ -148,6 +148,12 @@ def test_report_only_tabulates_a_stage_under_way_and_trains_nothing(tmp_path: Pa
     assert "Runs at their budget: 2 of 4" in md and "--report-only" in md
     assert "| ant-medium | nchl | `es1` | elite | 2 |" in md
     assert "| ant-medium | nchl | `pgpe` | - | 0 |" in md  # listed, not started
+    # Each run keeps the solution of its best-scoring mark beside the last one.
+    run = out / "runs/ant-medium/nchl/es1/seed0"
+    scores = read_scores(run)
+    best_mark = max(scores, key=lambda m: (scores[m]["mean"], -m))
+    best = __import__("wnchl").load_policy(run / "best_tested.policy")
+    assert best.meta["mark"] == best_mark and best.meta["test_mean"] == scores[best_mark]["mean"]
 
 
 def test_transfer_tasks_keeps_only_those_targets(tmp_path: Path, capsys) -> None:

@@ -3,6 +3,7 @@ and every shipped entry loads, matches its file and runs an episode."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -108,3 +109,24 @@ def test_a_broken_index_is_a_one_line_error(tmp_path: Path, monkeypatch) -> None
     with pytest.raises(WnchlError, match="file must be a .policy in the zoo"):
         zoo.resolve("zoo:a")
     assert zoo.resolve("runs/x/best.policy") == "runs/x/best.policy"
+
+
+def test_zoo_add_takes_the_best_tested_mark_not_the_last(
+    tmp_path: Path, monkeypatch, capsys
+) -> None:
+    zdir = tmp_path / "zoo"
+    zdir.mkdir()
+    monkeypatch.setattr(zoo, "ZOO_DIR", zdir)
+    run = _study_run(tmp_path, model="nchl", mw=None)
+    best = random_policies("nchl", (28, 128, 64, 8), 1, seed=9, task="ant-medium")[0]
+    dataclasses.replace(best, meta={"mark": 1000}).save(run / "best_tested.policy")
+    recs = [  # the last mark scores lower than the first (a noisy elite)
+        {"mark": 1000, "evaluations": 990, "mean": 30.0, "std": 2.0, "episodes": 20},
+        {"mark": 2000, "evaluations": 1998, "mean": 12.5, "std": 3.0, "episodes": 20},
+    ]
+    (run / "test_scores.jsonl").write_text("".join(json.dumps(r) + "\n" for r in recs))
+    assert main(["zoo", "add", "ant-medium-nchl", str(run)]) == 0
+    (e,) = zoo.entries()
+    assert (e["evaluations"], e["test_mean"], e["test_std"]) == (990, 30.0, 2.0)
+    shipped = wnchl.load_policy(zdir / e["file"])
+    assert np.array_equal(shipped.genome(), best.genome())

@@ -3,8 +3,8 @@
 ``wnchl zoo`` lists them (``--json [FILE]``: a list of objects with keys name, task, model,
 mw, strategy, evaluations, test_mean, test_std); ``zoo:NAME`` works wherever a policy
 path does (``wnchl eval zoo:ant-medium-nchl``, ``export``, ``verify``, ``render``).
-``wnchl zoo add NAME RUN_DIR`` adds the recommended policy of a learning-study run
-(``wnchl experiment learning``) with its last test score.
+``wnchl zoo add NAME RUN_DIR`` adds a learning-study run's (``wnchl experiment
+learning``) best-tested solution (its mark with the best held-out score) with that score.
 """
 
 from __future__ import annotations
@@ -35,23 +35,28 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def _add(args: argparse.Namespace) -> int:
+    import wnchl
     from wnchl import zoo
-    from wnchl.experiments.marks import RECOMMENDED, read_scores
+    from wnchl.experiments.marks import BEST_TESTED, RECOMMENDED, read_scores
 
     run = Path(args.run_dir)
     scores = read_scores(run)
     if not scores or not (run / RECOMMENDED).exists() or not (run / "config.json").exists():
         raise WnchlError(f"{run}: not a learning-study run (no test scores / {RECOMMENDED})")
-    last = scores[max(scores)]
     cfg = json.loads((run / "config.json").read_text())
+    # The best-tested mark's solution where the run keeps one (else the last mark's).
+    source = run / BEST_TESTED if (run / BEST_TESTED).exists() else run / RECOMMENDED
+    mark = wnchl.load_policy(source).meta.get("mark")
+    rec = scores.get(mark) if isinstance(mark, int) else None
+    rec = rec or scores[max(scores)]
     e = zoo.add(
         args.name,
-        run / RECOMMENDED,
+        source,
         strategy=str(cfg.get("es")),
-        evaluations=last["evaluations"],
-        test_mean=last["mean"],
-        test_std=last["std"],
-        test_episodes=last["episodes"],
+        evaluations=rec["evaluations"],
+        test_mean=rec["mean"],
+        test_std=rec["std"],
+        test_episodes=rec["episodes"],
         directory=Path(args.dir) if args.dir else None,
     )
     print(f"added zoo:{e['name']} ({e['task']} {e['model']}, test {e['test_mean']:.1f})")

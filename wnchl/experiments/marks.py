@@ -40,6 +40,9 @@ from wnchl.train import (
 
 SCORES = "test_scores.jsonl"
 RECOMMENDED = "recommended.policy"
+# The recommended solution of the mark with the best test score so far: a noisy
+# strategy's (ES1's elite) later marks can score lower than an earlier one.
+BEST_TESTED = "best_tested.policy"
 
 
 @dataclass(frozen=True)
@@ -173,7 +176,10 @@ def advance(
             "test_episodes": len(seeds),
             "task_kwargs": dict(cfg.task_kwargs),
         }
-        dataclasses.replace(policy, meta=meta).save(run_dir / RECOMMENDED)
+        tested = dataclasses.replace(policy, meta={**meta, "mark": int(mark)})
+        tested.save(run_dir / RECOMMENDED)
+        if all(rec["mean"] >= r["mean"] for m, r in scores.items()):
+            tested.save(run_dir / BEST_TESTED)
         _write_scores(run_dir, scores)
         say(
             f"{label}{rec['evaluations']}/{marks[-1]} evaluations (gen {rec['generation']}, "
