@@ -24,7 +24,7 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from wnchl.commands.flags import (
     add_activation_dtype,
@@ -80,7 +80,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _task_of(policy: Any) -> Task | None:
+def _task_of(policy: object) -> Task | None:
     """The policy's task (for the Arduino example's signals), or None if it has none."""
     from wnchl.errors import WnchlError
     from wnchl.tasks.base import task_for_policy

@@ -184,7 +184,7 @@ def _load_builtin_tasks() -> None:
         importlib.import_module(mod)
 
 
-def task_for_policy(policy: Any, name: str | None = None) -> Task:
+def task_for_policy(policy: object, name: str | None = None) -> Task:
     """The task a policy runs on: ``name``, or the one it was trained for.
 
     When the task is the policy's own, the task options it was trained with
