@@ -154,11 +154,6 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-# The zoo policy the demo shows after its own short run, by task: a controller that
-# was trained with a study budget (`wnchl zoo` lists them), also turned into C.
-ZOO_FOR_TASK = {"ant-medium": ("ant-medium-wnchl2", "ant-medium-nchl")}
-
-
 def zoo_stage(task_name: str, out: Path, *, workers: int, seed: int) -> bool:
     """Score a shipped, really trained policy of the same task, then export and verify
     it like the demo's own one. Returns True when it passed (or there is none)."""
@@ -166,8 +161,9 @@ def zoo_stage(task_name: str, out: Path, *, workers: int, seed: int) -> bool:
     from wnchl import zoo
     from wnchl.evaluate import eval_seeds, evaluate_policy
 
-    have = set(zoo.names())
-    name = next((n for n in ZOO_FOR_TASK.get(task_name, ()) if n in have), None)
+    # The best-scoring shipped policy of this task (`wnchl zoo` lists them).
+    ours = [e for e in zoo.entries() if e["task"] == task_name]
+    name = max(ours, key=lambda e: e["test_mean"])["name"] if ours else None
     if name is None:
         print(f"\n(no zoo policy for {task_name}: `wnchl zoo` lists the shipped ones)")
         return True
