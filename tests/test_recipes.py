@@ -33,7 +33,7 @@ def test_recipe_list_and_unknown_recipe(capsys) -> None:
 
 def test_config_file_and_flags_override_a_recipe(tmp_path: Path) -> None:
     cfg = tmp_path / "c.toml"
-    cfg.write_text("max_speed = 0.3\npop = 6\n")
+    cfg.write_text("sigma = 0.3\nparents = 2\npop = 6\n")
     run = tmp_path / "run"
     args = ["train", "--recipe", "ant-fast", "--config", str(cfg), "--pop", "4"]
     args += ["--max-evals", "8", "--max-steps", "10", "--out", str(run), "--progress", "off"]
@@ -41,7 +41,7 @@ def test_config_file_and_flags_override_a_recipe(tmp_path: Path) -> None:
     resolved = json.loads((run / "config.json").read_text())
     recipe = load_recipe("ant-fast")
     assert resolved["es"] == recipe["es"] and resolved["task"] == "ant-medium"  # the recipe
-    assert resolved["max_speed"] == 0.3  # the config file over the recipe
+    assert resolved["sigma"] == 0.3  # the config file over the recipe
     assert resolved["pop"] == 4 and resolved["max_evals"] == 8  # flags over both
     with pytest.raises(SystemExit):
         main(["train", "--recipe"])
