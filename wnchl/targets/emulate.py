@@ -56,21 +56,25 @@ class TargetRun:
         return None if self.cost_per_step is None else float(np.max(self.cost_per_step))
 
 
-def _runner_path() -> Path:
-    files = {"simavr_run.c": read_runtime("avr/simavr_run.c")}
+def simavr_program(source: str, what: str) -> Path:
+    """Build (cached) a host program that drives simavr, from ``c_runtime/avr/SOURCE``."""
     try:
         return build(
-            files,
-            ["simavr_run.c"],
+            {source: read_runtime(f"avr/{source}")},
+            [source],
             kind="exe",
-            output="simavr_run",
+            output=Path(source).stem,
             flags=("-O2", "-Wall"),
             libs=("-lsimavr", "-lelf"),
         )
     except BuildError as exc:
         raise TargetError(
-            f"cannot build the simavr runner (libsimavr-dev, libelf-dev): {exc}"
+            f"cannot build the simavr {what} (libsimavr-dev, libelf-dev): {exc}"
         ) from None
+
+
+def _runner_path() -> Path:
+    return simavr_program("simavr_run.c", "runner")
 
 
 def _parse_run(

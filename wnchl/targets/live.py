@@ -18,9 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from wnchl.c_runtime import read as read_runtime
-from wnchl.cbridge import BuildError, build
 from wnchl.codegen.generate import CModel, generate, render_live
+from wnchl.targets.emulate import simavr_program
 from wnchl.targets.registry import (
     Target,
     TargetError,
@@ -35,20 +34,7 @@ _CALIBRATION_INSTRUCTIONS = 200_000
 
 
 def _live_runner() -> Path:
-    files = {"simavr_live.c": read_runtime("avr/simavr_live.c")}
-    try:
-        return build(
-            files,
-            ["simavr_live.c"],
-            kind="exe",
-            output="simavr_live",
-            flags=("-O2", "-Wall"),
-            libs=("-lsimavr", "-lelf"),
-        )
-    except BuildError as exc:
-        raise TargetError(
-            f"cannot build the simavr live runner (libsimavr-dev, libelf-dev): {exc}"
-        ) from None
+    return simavr_program("simavr_live.c", "live runner")
 
 
 def live_firmware(cm: CModel, target: Target) -> Path:
