@@ -30,7 +30,7 @@ from wnchl.fixedpoint.formats import (
     tanh_fixed,
     to_zfrac,
 )
-from wnchl.models.bounds import check_rules
+from wnchl.models.base import rule_table
 from wnchl.models.nchl import initial_weights
 from wnchl.models.options import ControllerOptions
 from wnchl.nets import Net
@@ -102,20 +102,9 @@ class FixedBase:
         self.activation_dtype = options.activation_dtype
         self.input_activation = options.input_activation
         self.dtype = np.dtype(np.float32)  # observations and actions at the interface
-        r = np.asarray(rules, dtype=np.float64)
-        if r.ndim == 2:
-            r = r[None]
-        expected = self.net.table_shape(self.model)
-        if r.ndim != 3 or r.shape[1:] != expected:
-            raise WnchlError(
-                f"{self.model} rules for sizes {self.net.sizes} must have shape "
-                f"{expected} (or (P, *{expected}) batched), got {r.shape}"
-            )
-        check_rules(r if batched else r[0])
+        r = rule_table(self.net, self.model, rules, batched)
         self.batched = batched
         self.population = r.shape[0]
-        if not batched and self.population != 1:
-            raise WnchlError("a single controller takes one rule table; use batch_controller")
         self.rules = r
         self.n_in = self.net.sizes[0]
         self.n_out = self.net.sizes[-1]

@@ -60,6 +60,24 @@ U_VARYING = slice(0, 4)  # columns of U that scale with the pre activations
 V_VARYING = slice(2, 6)  # columns of V that scale with the post activations
 
 
+def rule_table(net: Net, model: str, rules: object, batched: bool) -> np.ndarray:
+    """``rules`` as a checked (P, *table) float64 array (P = 1 unless ``batched``), for
+    every controller, float or fixed point."""
+    r = np.asarray(rules, dtype=np.float64)
+    if r.ndim == 2:
+        r = r[None]
+    expected = net.table_shape(model)
+    if r.ndim != 3 or r.shape[1:] != expected:
+        raise WnchlError(
+            f"{model} rules for sizes {net.sizes} must have shape "
+            f"{expected} (or (P, *{expected}) batched), got {r.shape}"
+        )
+    check_rules(r if batched else r[0])
+    if not batched and r.shape[0] != 1:
+        raise WnchlError("a single controller takes one rule table; use batch_controller")
+    return r
+
+
 class PlasticBase:
     """Common state and interface: reset(), step(obs), activations, preactivations.
 
@@ -86,20 +104,9 @@ class PlasticBase:
         self.activation_dtype = options.activation_dtype
         self.dtype = options.dtype
         self.input_activation = options.input_activation
-        rules = np.asarray(rules, dtype=np.float64)
-        if rules.ndim == 2:
-            rules = rules[None]
-        expected = self.net.table_shape(self.model)
-        if rules.ndim != 3 or rules.shape[1:] != expected:
-            raise WnchlError(
-                f"{self.model} rules for sizes {self.net.sizes} must have shape "
-                f"{expected} (or (P, *{expected}) batched), got {rules.shape}"
-            )
-        check_rules(rules if batched else rules[0])
+        rules = rule_table(self.net, self.model, rules, batched)
         self.batched = batched
         self.population = rules.shape[0]
-        if not batched and self.population != 1:
-            raise WnchlError("a single controller takes one rule table; use batch_controller")
         self.rules = rules.astype(self.dtype)
         self.n_in = self.net.sizes[0]
         self.n_out = self.net.sizes[-1]
