@@ -7,6 +7,7 @@ import pytest
 from naive import DenseWNcHL, NaiveHL, NaiveNcHL, NaiveWNcHL
 
 import wnchl
+from wnchl.models import wnchl as wnchl_form
 from wnchl.models.nchl import initial_weights
 from wnchl.models.wnchl import SLOT_CACHE_MAX_MW
 from wnchl.nets import Net
@@ -44,13 +45,14 @@ def test_dense_reference_matches_the_loop_reference() -> None:
     assert np.max(np.abs(dense - loops)) < 1e-12
 
 
-# Both evaluations (slot caches for small single windows, window sums otherwise), the
-# switch between them, and windows far longer than any cache.
+# Every evaluation (slot caches for small single windows, compact caches for mid-sized
+# ones, window sums for batches and single windows too big for compact caches), the
+# switches between them, and windows far longer than any cache.
 WINDOWS = sorted({1, 2, 3, 8, SLOT_CACHE_MAX_MW, SLOT_CACHE_MAX_MW + 1, 33, 100, 1000})
 
 
 @pytest.mark.parametrize("mw", WINDOWS)
-def test_wnchl_matches_the_dense_rebuild_for_every_window(mw: int) -> None:
+def test_wnchl_matches_the_dense_rebuild_for_every_window(mw: int, monkeypatch) -> None:
     rng = np.random.default_rng(1000 + mw)
     sizes = (4, 6, 5, 3)
     n = Net(sizes).n_neurons
@@ -61,12 +63,18 @@ def test_wnchl_matches_the_dense_rebuild_for_every_window(mw: int) -> None:
     ref = drive(DenseWNcHL(sizes, rules, mw), obs)
     assert 0.05 < np.std(ref) and np.max(np.abs(ref)) < 0.999  # a meaningful comparison
     ctrl = wnchl.make_policy("wnchl", sizes, rules, mw=mw).controller()
-    assert ctrl.form == ("slot caches" if mw <= SLOT_CACHE_MAX_MW else "window")
+    assert ctrl.form == ("slot caches" if mw <= SLOT_CACHE_MAX_MW else "compact caches")
     assert np.max(np.abs(drive(ctrl, obs) - ref)) < 1e-10
+    if mw > SLOT_CACHE_MAX_MW:  # the window sums of a single controller (big nets)
+        monkeypatch.setattr(wnchl_form, "COMPACT_CACHE_MAX_BYTES", 0)
+        ctrl = wnchl.make_policy("wnchl", sizes, rules, mw=mw).controller()
+        assert ctrl.form == "window"
+        assert np.max(np.abs(drive(ctrl, obs) - ref)) < 1e-10
     others = [rng.uniform(-1, 1, (n, 5)) for _ in range(2)]
     batch = wnchl.batch_controller(
         [wnchl.make_policy("wnchl", sizes, r, mw=mw) for r in (others[0], rules, others[1])]
     )
+    assert batch.form == "window"
     batch.reset()
     obs3 = np.stack([rng.normal(0, 2, obs.shape), obs, rng.normal(0, 2, obs.shape)], axis=1)
     out = np.stack([batch.step(o) for o in obs3])
@@ -74,6 +82,17 @@ def test_wnchl_matches_the_dense_rebuild_for_every_window(mw: int) -> None:
     if mw > 1:  # one slot fewer must show: the comparison can fail
         shorter = wnchl.make_policy("wnchl", sizes, rules, mw=mw - 1).controller()
         assert np.max(np.abs(drive(shorter, obs) - ref)) > 1e-8
+
+
+def test_forms_follow_the_window_length_and_the_cache_memory() -> None:
+    ant_high = Net((28, 256, 128, 8))
+    forms = [wnchl_form.choose_form(ant_high, mw, False, 8) for mw in (1, 10, 11, 97, 10000)]
+    assert forms == ["slot caches"] * 2 + ["compact caches"] * 3
+    assert wnchl_form.choose_form(ant_high, 97, True, 8) == "window"  # batches
+    wide = Net((28, 1024, 1024, 8))  # 330 MB of compact caches at M_w = 10000
+    assert wnchl_form.compact_cache_bytes(wide, 10000, 8) > wnchl_form.COMPACT_CACHE_MAX_BYTES
+    assert wnchl_form.choose_form(wide, 10000, False, 8) == "window"
+    assert wnchl_form.choose_form(wide, 1000, False, 8) == "compact caches"
 
 
 @pytest.mark.parametrize("mw,steps", [(50, 20), (1000, 300)])
@@ -381,11 +400,15 @@ def test_controller_options_reach_every_model() -> None:
         NcHL(sizes, np.zeros((10, 5)), {"dtype": "float32"})  # type: ignore[arg-type]
 
 
-@pytest.mark.parametrize("batched", [False, True])
+@pytest.mark.parametrize("batched", [False, True, "window sums"])
 @pytest.mark.parametrize("mw,steps", [(3, 10), (3, 2), (20, 35), (20, 7)])
-def test_wnchl_load_window_resumes_exactly(mw: int, steps: int, batched: bool) -> None:
+def test_wnchl_load_window_resumes_exactly(mw: int, steps: int, batched, monkeypatch) -> None:
     from wnchl.models import WNcHL
 
+    if batched == "window sums":  # a single controller too big for compact caches
+        monkeypatch.setattr(wnchl_form, "COMPACT_CACHE_MAX_BYTES", 0)
+        monkeypatch.setattr(wnchl_form, "SLOT_CACHE_MAX_MW", 0)
+        batched = False
     rng = np.random.default_rng(16)
     sizes = (4, 6, 3)
     rules = rng.uniform(-1, 1, (Net(sizes).n_neurons, 5)) * [0.2, 1, 1, 1, 1]
@@ -393,6 +416,7 @@ def test_wnchl_load_window_resumes_exactly(mw: int, steps: int, batched: bool) -
         rules = np.stack([rules, rng.uniform(-1, 1, rules.shape)])
     obs = rng.normal(size=(steps + 10, *rules.shape[:-2], 4))
     a = WNcHL(sizes, rules, mw=mw, batched=batched)
+    assert a.form == wnchl_form.choose_form(Net(sizes), mw, batched, 8)
     a.reset()
     for o in obs[:steps]:
         a.step(o)

@@ -3,22 +3,31 @@ activation vectors is all the state.
 
 The effective weights are ``Wᵗ = Σ_k ΔW(aᵗ⁻ᵏ)`` over the K = min(t, M_w) filled slots,
 and ``2ΔW(a) = U Vᵀ`` (docs/models.md, the low-rank form), so ``x·W`` is computed
-without ever forming W. Two evaluations of the same sums, chosen by M_w:
+without ever forming W. Three evaluations of the same sums, chosen by M_w and batching:
 
-* **Window sums** (every batch; single controllers with M_w > SLOT_CACHE_MAX_MW). With x
-  the current pre activations and p^k / q^k slot k's pre / post activations, the sums
-  that involve ``A`` or ``B`` need the window only through its column sums
-  ``P̄ = Σ_k a^k`` (one pass, all layers at once), and only
-  ``S_C^k = Σ_i η_i C_i x_i p_i^k`` and ``T_C^k = Σ_i C_i x_i p_i^k`` need every slot:
-  two skinny products per layer, ``(2 × n_in)·(n_in × K)`` then ``(2 × K)·(K × n_out)``,
-  straight over the window. About ``N + 2Σn_in + 2Σn_out`` multiply-adds per slot and no
-  memory beyond the window itself, so the step cost grows linearly in M_w.
+* **Window sums** (every batch; single controllers whose compact caches would take more
+  than COMPACT_CACHE_MAX_BYTES). With x the current pre activations and p^k / q^k slot
+  k's pre / post activations, the sums that involve ``A`` or ``B`` need the window only
+  through its column sums ``P̄ = Σ_k a^k``, and only ``S_C^k = Σ_i η_i C_i x_i p_i^k``
+  and ``T_C^k = Σ_i C_i x_i p_i^k`` need every slot: two skinny products per layer,
+  ``(2 × n_in)·(n_in × K)`` then ``(2 × K)·(K × n_out)``, straight over the window. About
+  ``2Σn_in + 2Σn_out`` multiply-adds per slot and no memory beyond the window itself, so
+  the step cost grows linearly in M_w.
+* **Compact caches** (single controllers with M_w > SLOT_CACHE_MAX_MW). The same sums
+  with each slot's C factors kept beside the window, ``C∘p^k`` on the pre side and
+  ``½C∘q^k`` on the post side, and the A, B, D terms as three extra rows on either side,
+  so that a layer is one ``(2 × n_in)·(n_in × (3 + K))`` product that makes every pre
+  sum at once, ``[η∘x; x]·E``, one ``(2 × (3 + K))·((3 + K) × n_out)`` product and
+  ``z = h_0 + η∘h_1``: 6 numpy calls a layer instead of 7 and the same memory traffic,
+  for twice the window's memory.
 * **Slot caches** (single controllers with a small window). Each slot's U and V blocks
   (8 columns each) are kept beside the window, filled once when the slot is written, so
   a layer is two matrix-vector products. Four times the arithmetic and ~16x the memory of
   the window, but the fewest numpy calls, which is what counts while everything is tiny.
-  Past a few slots the caches outgrow the CPU caches and the cost grows faster than M_w,
-  which is why they are capped.
+
+The A and B terms read the window through ``P̄``, kept as sums of blocks of ~√M_w
+slots: a step re-adds only the block of the slot it wrote, and ``P̄`` stays a function
+of the window alone (a restored window gives bitwise the same steps).
 
 Both equal the naive weight rebuild to rounding (tests/test_models.py). The generated C
 keeps only the window and forms the structured sums on the fly.
@@ -26,17 +35,41 @@ keeps only the window and forms the structured sums on the fly.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from wnchl.errors import WnchlError
 from wnchl.limits import check_mw
 from wnchl.models.base import U_VARYING, V_VARYING, PlasticBase, role_coefficients
 from wnchl.models.options import DEFAULT_OPTIONS, ControllerOptions
+from wnchl.nets import Net
 
-# Largest window a single controller evaluates with slot caches; larger ones (and every
-# batch) use window sums: the two cost the same near M_w = 16 on ant-high (see the M_w
-# sweep of bench/bench_scaling.py).
-SLOT_CACHE_MAX_MW = 16
+# Largest window a single controller evaluates with slot caches (where they and the
+# compact caches cost the same on ant-high: the M_w sweep of bench/bench_scaling.py);
+# larger ones use compact caches, cheaper than window sums at every M_w measured
+# (up to 512), unless they would take more than COMPACT_CACHE_MAX_BYTES (twice the
+# window's memory; ant-high float64 reaches it beyond the largest M_w allowed). Batches
+# use window sums: no memory beyond their windows.
+SLOT_CACHE_MAX_MW = 10
+COMPACT_CACHE_MAX_BYTES = 64 << 20
+
+
+def compact_cache_bytes(net: Net, mw: int, itemsize: int) -> int:
+    """Bytes of a single controller's compact caches (both tables) for a window of mw."""
+    n_pre, n_post = net.n_neurons - net.sizes[-1], net.n_neurons - net.sizes[0]
+    return (3 + mw) * (n_pre + n_post) * itemsize
+
+
+def choose_form(net: Net, mw: int, batched: bool, itemsize: int) -> str:
+    """Which evaluation of the window's sums a controller uses (same results to rounding)."""
+    if batched:
+        return "window"
+    if mw <= SLOT_CACHE_MAX_MW:
+        return "slot caches"
+    if compact_cache_bytes(net, mw, itemsize) <= COMPACT_CACHE_MAX_BYTES:
+        return "compact caches"
+    return "window"
 
 
 class WNcHL(PlasticBase):
@@ -55,27 +88,47 @@ class WNcHL(PlasticBase):
     ) -> None:
         super().__init__(sizes, rules, options, batched=batched)
         self.mw = check_mw(mw, "WNcHL window M_w")
-        self.form = "slot caches" if not batched and self.mw <= SLOT_CACHE_MAX_MW else "window"
+        self.form = choose_form(self.net, self.mw, batched, self.dtype.itemsize)
         # The window: window[:, slot] = all N activations of one past step, in ring order
         # (the sums are order-free); slots 0..filled-1 are the filled ones.
         self.window = np.zeros((self.population, self.mw, self.net.n_neurons), dtype=self.dtype)
-        if self.form == "window":
-            self._init_window_sums()
-        else:
+        if self.form == "slot caches":
             self._init_slot_caches()
+        else:
+            self._init_blocks()
+            if self.form == "window":
+                self._init_window_sums()
+            else:
+                self._init_compact_caches()
         self.reset()
 
     def _reset(self) -> None:
         self.window[...] = 0
-        if self.form == "window":
-            self._cf[:, 8:10] = 0  # K = 0
-        else:
-            self._UT[...] = 0
-            self._VT[...] = 0
         self.filled = 0  # K = min(t, M_w): only steps that happened count
         self.head = 0  # next slot to overwrite
         self._last: int | None = None
         self._pre = []
+        self._rebuild()
+
+    def _rebuild(self) -> None:
+        """Everything derived from the window (and K = filled), from the window."""
+        if self.form == "slot caches":
+            self._UT[...] = 0
+            self._VT[...] = 0
+            for k in range(self.filled):
+                self._fill_slot_caches(k)
+            return
+        self._blocks[...] = 0
+        for b in range(self._blocks.shape[1]):
+            self._sum_block(b * self._block)
+        if self.form == "window":
+            self._set_k()
+            return
+        self._E[3:] = 0
+        self._V[3:] = 0
+        for k in range(self.filled):
+            self._fill_compact_slot(k)
+        self._set_k()
 
     @property
     def activations(self) -> list[np.ndarray]:
@@ -120,26 +173,54 @@ class WNcHL(PlasticBase):
         self.filled, self.head = filled, int(head)
         self._last = (self.head - 1) % self.mw if filled else None
         self._pre = []
-        if self.form == "window":
-            np.multiply(self._yd, self.dtype.type(filled), out=self._cf[:, 8:10])
-            return
-        self._UT[...] = 0
-        self._VT[...] = 0
-        for k in range(filled):
-            _, _, _, (ub, pre, up), (vb, post, vq) = self._views1[k]
-            self._UT[8 * k : 8 * k + 8] = self._uc
-            self._VT[8 * k : 8 * k + 8] = self._vc
-            np.multiply(pre, up, out=ub)
-            np.multiply(post, vq, out=vb)
+        self._rebuild()
 
     def _advance(self, k: int) -> None:
         """Slot k now holds this step's activations: move the ring on."""
         self._last = k
         self.head = (k + 1) % self.mw
+        if self.form != "slot caches":
+            self._sum_block(k)
         if self.filled < self.mw:
             self.filled += 1
-            if self.form == "window":
-                np.multiply(self._yd, self.dtype.type(self.filled), out=self._cf[:, 8:10])
+            self._set_k()
+
+    def _set_k(self) -> None:
+        """The D terms count the filled slots: rescale their rows to K = filled."""
+        k = self.dtype.type(self.filled)
+        if self.form == "window":
+            np.multiply(self._yd, k, out=self._cf[:, 8:10])
+        elif self.form == "compact caches":
+            np.multiply(self._v_d, k, out=self._V[1])
+
+    # --- P̄ as block sums (window sums and compact caches) -------------------------------
+    def _init_blocks(self) -> None:
+        # Blocks of s ≈ √M_w consecutive slots; block b sums slots b·s .. b·s + s - 1.
+        # Writing a slot re-sums its block (s rows), and P̄ is the sum of the blocks
+        # (M_w / s rows): ~2√M_w rows read per step instead of M_w.
+        p, m, n = self.population, self.mw, self.net.n_neurons
+        s = max(1, math.isqrt(m))
+        nb = -(-m // s)
+        self._block = s
+        self._blocks = np.zeros((p, nb, n), dtype=self.dtype)
+        self._pbar = np.zeros((p, n), dtype=self.dtype)
+        ones = np.ones(max(s, nb), dtype=self.dtype)
+        one = not self.batched
+        m0 = (lambda a: a[0]) if one else (lambda a: a)
+        self._block_sums = [
+            (ones[: min(s, m - lo)], m0(self.window[:, lo : lo + s]), m0(self._blocks[:, b]))
+            for b, lo in enumerate(range(0, m, s))
+        ]
+        self._pbar_sum = (ones[:nb], m0(self._blocks), m0(self._pbar))
+
+    def _sum_block(self, k: int) -> None:
+        """Re-sum the block of slot k."""
+        ones, rows, out = self._block_sums[k // self._block]
+        np.matmul(ones, rows, out=out)
+
+    def _sum_pbar(self) -> None:
+        ones, blocks, out = self._pbar_sum
+        np.matmul(ones, blocks, out=out)
 
     # --- window sums ---------------------------------------------------------------
     def _init_window_sums(self) -> None:
@@ -166,8 +247,6 @@ class WNcHL(PlasticBase):
         self._pc = rows(e * c, c)  # [ηC, C]: x∘these against each slot gives S_C^k, T_C^k
         self._yc = rows(half * c, half * e * c)  # times [H_S, H_T] -> rows 12-13
         self._c8 = np.ones((p, 8, 1), dtype=dt)
-        self._ones = np.ones(self.mw, dtype=dt)
-        self._pbar = np.zeros((p, net.n_neurons), dtype=dt)
         self._cur = np.zeros((p, net.n_neurons), dtype=dt)  # this step, until it enters
         off = net.neuron_offsets
         self._bufs = [  # per layer: x∘[ηC, C], S_C^k / T_C^k over the slots, H_S / H_T
@@ -218,8 +297,7 @@ class WNcHL(PlasticBase):
                 )
             )
         pbar = m(self._pbar)
-        got = (m(win), self._ones[:k], pbar, m(self._pab), pbar[..., None, :], m(self._cf[:, 4:8]))
-        got += (layers,)
+        got = (m(self._pab), pbar[..., None, :], m(self._cf[:, 4:8]), layers)
         self._kviews[k] = got
         return got
 
@@ -235,11 +313,11 @@ class WNcHL(PlasticBase):
         pres: list[np.ndarray | None] = [None]
         if self.filled == 0:  # no past step: W⁰ = 0
             cur[..., n0:] = 0
-            pres += [np.zeros(cur.shape[:-1] + (n,)) for n in self.net.sizes[1:]]
+            pres += [np.zeros(cur.shape[:-1] + (n,), self.dtype) for n in self.net.sizes[1:]]
         else:
             views = self._kviews.get(self.filled) or self._window_views(self.filled)
-            win, ones, pbar, pab, pbar_b, cf47, layers = views
-            np.matmul(ones, win, out=pbar)
+            pab, pbar_b, cf47, layers = views
+            self._sum_pbar()
             np.multiply(pab, pbar_b, out=cf47)
             quantized = self.activation_dtype != "float"
             for x, pc, xc, wpt, g, wpo, h, yc, y68, pm, xcol, c6, c8, y, dst in layers:
@@ -304,12 +382,22 @@ class WNcHL(PlasticBase):
                 )
             )
 
+    def _fill_slot_caches(self, k: int) -> None:
+        """Slot k's U/V blocks from its activations (its constant rows too)."""
+        _, _, _, (ub, pre, up), (vb, post, vq) = self._views1[k]
+        self._UT[8 * k : 8 * k + 8] = self._uc
+        self._VT[8 * k : 8 * k + 8] = self._vc
+        np.multiply(pre, up, out=ub)
+        np.multiply(post, vq, out=vb)
+
     def _has_single_path(self) -> bool:
         return True
 
     def _step1(self, a0: np.ndarray) -> np.ndarray:
         if self.form == "window":
             return self._window_step(a0)
+        if self.form == "compact caches":
+            return self._compact_step(a0)
         k = self.head
         a, layers, out, (ub, pre, up), (vb, post, vq) = self._views1[k]
         a[: self.n_in] = a0
@@ -327,5 +415,125 @@ class WNcHL(PlasticBase):
         np.multiply(pre, up, out=ub)
         np.multiply(post, vq, out=vb)
         self._advance(k)
+        self._pre = pres
+        return out.copy()
+
+    # --- compact caches (single controller, mid-sized window) -------------------------
+    def _init_compact_caches(self) -> None:
+        net, dt, m = self.net, self.dtype, self.mw
+        n, n0 = net.n_neurons, net.sizes[0]
+        self._n_pre = n - net.sizes[-1]
+        pre, post = slice(0, self._n_pre), slice(n0, n)
+        e, a, b, c, d = (self.rules[0, :, i] for i in range(5))  # (N,) each
+        half = dt.type(0.5)
+        # Pre table E, columns = pre neurons: rows [1, D, A∘P̄, C∘p^0, ..., C∘p^(M-1)].
+        # With x a layer's pre activations, [η∘x; x] · E[:, layer]ᵀ is the (2, 3 + K) table
+        #   g = [[S_1, S_D, S_A, S_C^0 ...], [T_1, T_D, T_A, T_C^0 ...]]  (S: η-weighted).
+        # Post table V, columns = post neurons: rows ½[B∘Q̄, K·D, 1, C∘q^0, ...], so that
+        # h = g · V[:, layer] and z = h[0] + η∘h[1]. Rows A∘P̄ and B∘Q̄ follow P̄ every step,
+        # the K row the fill; a slot's rows are written with it.
+        self._E = np.zeros((3 + m, self._n_pre), dtype=dt)
+        self._E[0] = 1
+        self._E[1] = d[pre]
+        self._e_a = np.ascontiguousarray(a[pre])  # times P̄ -> E[2]
+        self._e_c = np.ascontiguousarray(c[pre])  # times a slot's activations -> its E row
+        self._V = np.zeros((3 + m, n - n0), dtype=dt)
+        self._V[2] = half
+        self._v_b = half * b[post]  # times Q̄ -> V[0]
+        self._v_d = half * d[post]  # times K -> V[1]
+        self._v_c = half * c[post]  # times a slot's activations -> its V row
+        self._eta = np.ascontiguousarray(e)
+        self._x2 = np.zeros((2, n), dtype=dt)  # [η∘a; a] of this step: x2[1] = the step
+        self._g = [np.zeros((2, 3 + m), dtype=dt) for _ in range(net.n_layers)]  # (2, 3 + K)
+        self._h = [np.zeros((2, k), dtype=dt) for k in net.sizes[1:]]
+        self._cviews: dict[int, list] = {}
+        # Views made once (a step is ~20 numpy calls: view making would be a good part).
+        x2, pbar = self._x2, self._pbar[0]
+        self._cstep = (
+            x2[1, :n0],  # where φ(obs) goes
+            (self._e_a, pbar[pre], self._E[2]),
+            (self._v_b, pbar[post], self._V[0]),
+            (self._e_c, x2[1, pre]),
+            (self._v_c, x2[1, post]),
+            x2[1, net.neuron_offsets[-2] :],  # the output
+        )
+        self._cslots = [  # per slot: its window row, E row and V row, its block's sum
+            (self.window[0, k], self._E[3 + k], self._V[3 + k], self._block_sums[k // self._block])
+            for k in range(m)
+        ]
+
+    def _compact_views(self, k: int) -> list:
+        """Per layer, every view a compact-caches step with K = k filled slots needs."""
+        got = self._cviews.get(k)
+        if got is not None:
+            return got
+        off, n0 = self.net.neuron_offsets, self.n_in
+        x2 = self._x2
+        got = []
+        for l in range(1, self.net.n_layers + 1):
+            pr, po = slice(off[l - 1], off[l]), slice(off[l], off[l + 1])
+            g, h = self._g[l - 1][:, : 3 + k], self._h[l - 1]
+            got.append(
+                (
+                    self._eta[pr],
+                    x2[1, pr],  # x
+                    x2[0, pr],  # η∘x
+                    x2[:, pr],  # [η∘x; x]
+                    self._E[: 3 + k, pr].T,  # (n_in, 3 + K)
+                    g,
+                    self._V[: 3 + k, off[l] - n0 : off[l + 1] - n0],  # (3 + K, n_out)
+                    h,
+                    self._eta[po],
+                    h[0],
+                    h[1],
+                    x2[1, po],
+                )
+            )
+        self._cviews[k] = got
+        return got
+
+    def _fill_compact_slot(self, k: int) -> None:
+        """Slot k's rows of E and V from its activations."""
+        a = self.window[0, k]
+        np.multiply(self._e_c, a[: self._n_pre], out=self._E[3 + k])
+        np.multiply(self._v_c, a[self.n_in :], out=self._V[3 + k])
+
+    def _compact_step(self, a0: np.ndarray) -> np.ndarray:
+        a_in, (e_a, pbar_pre, e_2), (v_b, pbar_post, v_0), (e_c, pre), (v_c, post), out = (
+            self._cstep
+        )
+        a_in[...] = a0
+        k = self.head
+        w_k, e_k, v_k, (ones, rows, block) = self._cslots[k]
+        pres: list[np.ndarray | None] = [None]
+        if self.filled == 0:  # no past step: W⁰ = 0
+            post[...] = 0
+            pres += [np.zeros(n, self.dtype) for n in self.net.sizes[1:]]
+        else:
+            layers = self._cviews.get(self.filled) or self._compact_views(self.filled)
+            np.matmul(*self._pbar_sum[:2], out=self._pbar_sum[2])
+            np.multiply(e_a, pbar_pre, out=e_2)
+            np.multiply(v_b, pbar_post, out=v_0)
+            quantized = self.activation_dtype != "float"
+            for eta, x, ex, xc, et, g, v, h, eta_post, h0, h1, dst in layers:
+                np.multiply(eta, x, out=ex)
+                np.matmul(xc, et, out=g)
+                np.matmul(g, v, out=h)
+                np.multiply(eta_post, h1, out=h1)
+                z = np.add(h0, h1)
+                pres.append(z)
+                np.tanh(z, out=dst)
+                if quantized:
+                    dst[...] = self._act(z)
+        # This step enters slot k (the oldest, once the window is full: no longer needed).
+        w_k[...] = self._x2[1]
+        np.multiply(e_c, pre, out=e_k)
+        np.multiply(v_c, post, out=v_k)
+        np.matmul(ones, rows, out=block)
+        self._last = k
+        self.head = k + 1 if k + 1 < self.mw else 0
+        if self.filled < self.mw:
+            self.filled += 1
+            self._set_k()
         self._pre = pres
         return out.copy()
