@@ -7,10 +7,11 @@ ratios compare like with like on a shared, noisy machine.
 from __future__ import annotations
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 import wnchl
 from bench.common import Row, median_time
-from wnchl.models.base import role_coefficients
+from wnchl.models.base import role_coefficients, vecmat
 from wnchl.nets import Net
 
 SIZES = (28, 256, 128, 8)
@@ -69,6 +70,13 @@ def macs(sizes: tuple[int, ...], mw: int) -> tuple[int, int, int]:
 
 
 def run() -> list[Row]:
+    # One BLAS thread, as in a training worker: the cost of a step on one core (on this
+    # shared 2-core machine a second BLAS thread mostly waits for the other jobs).
+    with threadpool_limits(1):
+        return _run()
+
+
+def _run() -> list[Row]:
     rng = np.random.default_rng(0)
     net = Net(SIZES)
     rules = rng.uniform(-1, 1, (net.n_neurons, 5))
@@ -108,13 +116,25 @@ def run() -> list[Row]:
     batch = wnchl.batch_controller(pols, np.float32)
     batch.reset()
     obs_b = np.tile(obs32, (p, 1))
+    # The floor of a batch step: the forward pass alone over the P controllers' weights
+    # (6.5 MB of float32 that no cache keeps from one step to the next).
+    w_b = [np.ascontiguousarray(w, dtype=np.float32) for w in batch.weights]
+
+    def forward_b() -> None:
+        a = np.tanh(obs_b)
+        for w in w_b:
+            a = np.tanh(vecmat(a, w))
+
     # Interleaved rounds, ratio per round: a load change hits both sides alike.
-    ratios = []
+    ratios, floors = [], []
     for _ in range(9):
         t_single32 = median_time(lambda: single32.step(obs32), repeat=3)
         t_batch = median_time(lambda: batch.step(obs_b), repeat=3) / p
+        t_floor = median_time(forward_b, repeat=3) / p
         ratios.append(t_batch / t_single32)
+        floors.append(t_floor / t_single32)
     r_batch = float(np.median(ratios))
+    r_floor = float(np.median(floors))
 
     low, dense, naive = macs(SIZES, 2)
     return [
@@ -135,4 +155,5 @@ def run() -> list[Row]:
             "<= 0.5",
             r_batch <= 0.5,
         ),
+        Row("models", "batched P=40 f32 plain forward per-ctrl / single", r_floor, "x"),
     ]

@@ -27,6 +27,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 import wnchl
 from bench.common import Row, low_time
@@ -119,7 +120,15 @@ def fit_exponent(xs: list[float], ts: list[float], lo: float, hi: float) -> floa
 
 
 def sweep(impl: str) -> dict[str, dict[str, float]]:
-    """Median seconds per step of every point, keyed by curve then x (as a string)."""
+    """Median seconds per step of every point, keyed by curve then x (as a string).
+
+    One BLAS thread, as in a training worker and as the C runs: on this shared 2-core
+    machine a second BLAS thread made the large NcHL steps erratic (up to 50x)."""
+    with threadpool_limits(1):
+        return _sweep(impl)
+
+
+def _sweep(impl: str) -> dict[str, dict[str, float]]:
     models = IMPLEMENTATIONS[impl]
     points: dict[tuple[str, int], Timer] = {}
     for mw in MW_SWEEP:

@@ -141,7 +141,9 @@ class NcHL(PlasticBase):
         #   UT = ½[ηA∘S, A∘S, η, 1, ηD, D, (ηC∘a_t, C∘a_t) for each pending step t]
         #   VT =  [1, η, B∘S, ηB∘S, n·D, n·ηD, (C∘a_t, ηC∘a_t) for each pending step t]
         # with S the sum of the pending steps' activations and n their number, so that
-        # ½ Σ_t U_t V_tᵀ = UTᵀ VT over the first 6 + 2n rows.
+        # ½ Σ_t U_t V_tᵀ = UTᵀ VT over the first 6 + 2n rows. VT's D rows hold D, ηD: the
+        # forward pass scales its two D sums by n instead (two numbers per controller, not
+        # two rows rewritten every step), and a fold scales the rows for its product.
         r = 6 + 2 * f
         self._ut = np.zeros((p, r, n_pre), dtype=dt)
         self._vt = np.zeros((p, r, n_post), dtype=dt)
@@ -150,6 +152,7 @@ class NcHL(PlasticBase):
         self._ua = rows(e * a, a, cols=pre) * half  # times S -> UT rows 0-1
         self._vb = rows(b, e * b, cols=post)  # times S -> VT rows 2-3
         self._vd = rows(d, e * d, cols=post)  # times n -> VT rows 4-5
+        self._vt[:, 4:6] = self._vd
         self._uc = rows(e * c, c, cols=pre) * half  # times a_t -> UT rows 6+2t, 7+2t
         self._vc = rows(c, e * c, cols=post)  # times a_t -> VT rows 6+2t, 7+2t
         self._sum = np.zeros((p, net.n_neurons), dtype=dt)  # S
@@ -171,6 +174,7 @@ class NcHL(PlasticBase):
             return
         k = 6 + 2 * self._pending
         gemm = self._gemm
+        np.multiply(self._vd, self.dtype.type(self._pending), out=self._vt[:, 4:6])
         for w, (_, ut, vt, dwt) in zip(self._w, self._layers, strict=True):
             ut, vt = ut[:, :k], vt[:, :k]
             if dwt is not None:
@@ -183,6 +187,7 @@ class NcHL(PlasticBase):
             for i in range(self.population):
                 # W_i ← UTᵀ VT + W_i, written in place: w[i] is Fortran-contiguous.
                 gemm(1.0, ut[i].T, vt[i].T, beta=1.0, c=w[i], trans_b=True, overwrite_c=True)
+        self._vt[:, 4:6] = self._vd
         self._pending = 0
         self._sum[...] = 0
 
@@ -193,11 +198,13 @@ class NcHL(PlasticBase):
         acts = [a[:, :n0]]
         pres: list[np.ndarray | None] = [None]
         k = 6 + 2 * self._pending if self._pending else 0
+        n = self.dtype.type(self._pending)
         for w, (cur, ut, vt, _) in zip(self._w, self._layers, strict=True):
             x = acts[-1]
             z = vecmat(x, w)
             if k:
                 s = np.matmul(ut[:, :k], x[:, :, None])  # (P, k, 1)
+                s[:, 4:6] *= n  # the D pair, once per pending step
                 z += np.matmul(s.transpose(0, 2, 1), vt[:, :k])[:, 0, :]
             pres.append(z)
             y = a[:, cur]
@@ -211,11 +218,16 @@ class NcHL(PlasticBase):
         self._sum += a
         np.multiply(self._ua, self._sum[:, None, :n_pre], out=self._ut[:, 0:2])
         np.multiply(self._vb, self._sum[:, None, n0:], out=self._vt[:, 2:4])
-        np.multiply(self._vd, self.dtype.type(t + 1), out=self._vt[:, 4:6])
         np.multiply(self._uc, a[:, None, :n_pre], out=self._ut[:, 6 + 2 * t : 8 + 2 * t])
         np.multiply(self._vc, a[:, None, n0:], out=self._vt[:, 6 + 2 * t : 8 + 2 * t])
         self._pending = t + 1
         if self._pending == self.flush_every:
             self.flush()
-        self._acts, self._pre = [x.copy() for x in acts], pres
+        self._acts, self._pre = acts, pres  # views of this step's buffer: copied when read
         return acts[-1].copy()
+
+    @property
+    def activations(self) -> list[np.ndarray]:
+        """Post-activations of every layer at the last step (layer 0 = φ(obs))."""
+        acts = super().activations
+        return acts if self._flat else [a.copy() for a in acts]
