@@ -86,13 +86,12 @@ def test_wnchl_matches_the_dense_rebuild_for_every_window(mw: int, monkeypatch) 
 
 def test_forms_follow_the_window_length_and_the_cache_memory() -> None:
     ant_high = Net((28, 256, 128, 8))
-    forms = [wnchl_form.choose_form(ant_high, mw, False, 8) for mw in (1, 10, 11, 97, 10000)]
-    assert forms == ["slot caches"] * 2 + ["compact caches"] * 3
+    mws = (1, 10, 11, 97, 323, 324, 10000)
+    forms = [wnchl_form.choose_form(ant_high, mw, False, 8) for mw in mws]
+    assert forms == ["slot caches"] * 2 + ["compact caches"] * 3 + ["window"] * 2
+    assert wnchl_form.compact_cache_bytes(ant_high, 323, 8) <= wnchl_form.COMPACT_CACHE_MAX_BYTES
+    assert wnchl_form.choose_form(ant_high, 600, False, 4) == "compact caches"  # float32
     assert wnchl_form.choose_form(ant_high, 97, True, 8) == "window"  # batches
-    wide = Net((28, 1024, 1024, 8))  # 330 MB of compact caches at M_w = 10000
-    assert wnchl_form.compact_cache_bytes(wide, 10000, 8) > wnchl_form.COMPACT_CACHE_MAX_BYTES
-    assert wnchl_form.choose_form(wide, 10000, False, 8) == "window"
-    assert wnchl_form.choose_form(wide, 1000, False, 8) == "compact caches"
 
 
 @pytest.mark.parametrize("mw,steps", [(50, 20), (1000, 300)])

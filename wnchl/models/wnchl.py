@@ -13,7 +13,7 @@ without ever forming W. Three evaluations of the same sums, chosen by M_w and ba
   ``(2 × n_in)·(n_in × K)`` then ``(2 × K)·(K × n_out)``, straight over the window. About
   ``2Σn_in + 2Σn_out`` multiply-adds per slot and no memory beyond the window itself, so
   the step cost grows linearly in M_w.
-* **Compact caches** (single controllers with M_w > SLOT_CACHE_MAX_MW). The same sums
+* **Compact caches** (single controllers, SLOT_CACHE_MAX_MW < M_w, within the cap). Same sums
   with each slot's C factors kept beside the window, ``C∘p^k`` on the pre side and
   ``½C∘q^k`` on the post side, and the A, B, D terms as three extra rows on either side,
   so that a layer is one ``(2 × n_in)·(n_in × (3 + K))`` product that makes every pre
@@ -47,12 +47,12 @@ from wnchl.nets import Net
 
 # Largest window a single controller evaluates with slot caches (where they and the
 # compact caches cost the same on ant-high: the M_w sweep of bench/bench_scaling.py);
-# larger ones use compact caches, cheaper than window sums at every M_w measured
-# (up to 512), unless they would take more than COMPACT_CACHE_MAX_BYTES (twice the
-# window's memory; ant-high float64 reaches it beyond the largest M_w allowed). Batches
-# use window sums: no memory beyond their windows.
+# larger ones use compact caches while these take at most COMPACT_CACHE_MAX_BYTES (twice
+# the window's memory; M_w <= 323 on ant-high float64, where they were cheaper than
+# window sums at every M_w measured, and dearer at 640: beyond the L2 cache, traffic
+# counts, and the window is half the bytes). Then window sums, as for every batch.
 SLOT_CACHE_MAX_MW = 10
-COMPACT_CACHE_MAX_BYTES = 64 << 20
+COMPACT_CACHE_MAX_BYTES = 2 << 20
 
 
 def compact_cache_bytes(net: Net, mw: int, itemsize: int) -> int:
