@@ -18,7 +18,7 @@ from wnchl.checkpoint import read_checkpoint
 from wnchl.cli import main
 from wnchl.errors import WnchlError
 from wnchl.experiments import learning
-from wnchl.experiments.marks import heldout_seeds, read_scores
+from wnchl.experiments.marks import _eta, heldout_seeds, read_scores
 from wnchl.train import read_log
 
 ARGS = ["experiment", "learning", "--budget", "tiny", "--backend", "serial"]
@@ -48,6 +48,13 @@ def test_parse_arm_and_marks() -> None:
 
     train = {s for g in range(50) for i in range(100) for s in episode_seeds(0, g, i, 1)}
     assert heldout_seeds(20) == heldout_seeds(20) and not set(heldout_seeds(20)) & train
+
+
+def test_progress_lines_estimate_the_time_left_from_the_runs_own_pace() -> None:
+    # 1000 evaluations took 600 s: 2000 more take 20 min; a finished run says nothing.
+    assert _eta({"evaluations": 1000, "wall_time": 600.0}, 3000) == ", ~20 min left"
+    assert _eta({"evaluations": 3000, "wall_time": 600.0}, 3000) == ""
+    assert _eta({"evaluations": 0, "wall_time": 0.0}, 3000) == ""
 
 
 def test_screen_confirm_transfer_at_the_tiny_budget(tmp_path: Path, capsys) -> None:

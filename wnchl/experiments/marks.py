@@ -183,9 +183,19 @@ def advance(
         _write_scores(run_dir, scores)
         say(
             f"{label}{rec['evaluations']}/{marks[-1]} evaluations (gen {rec['generation']}, "
-            f"{rec['wall_time']:.0f} s): test {rec['mean']:.1f} ± {rec['std']:.1f} ({kind})"
+            f"{rec['wall_time']:.0f} s{_eta(rec, marks[-1])}): "
+            f"test {rec['mean']:.1f} ± {rec['std']:.1f} ({kind})"
         )
     return scores
+
+
+def _eta(rec: dict[str, Any], budget: int) -> str:
+    """The ", ~N min left" of a progress line: the run's own pace so far (training wall time per evaluation)."""
+    left = budget - rec["evaluations"]
+    if left <= 0 or rec["evaluations"] <= 0:
+        return ""
+    minutes = left * rec["wall_time"] / rec["evaluations"] / 60.0
+    return f", ~{minutes:.0f} min left"
 
 
 def _check_run_dir(run_dir: Path, values: dict[str, Any]) -> None:
