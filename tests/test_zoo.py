@@ -57,7 +57,7 @@ def test_zoo_add_list_json_and_zoo_names_as_policy_paths(
     monkeypatch.setattr(zoo, "ZOO_DIR", zdir)
     assert main(["zoo"]) == 0 and "empty" in capsys.readouterr().out
     run = _study_run(tmp_path)
-    assert main(["zoo", "add", "ant-medium-wnchl2", str(run)]) == 0
+    assert main(["zoo", "add", "ant-medium-wnchl2", str(run), "--fresh", "0"]) == 0
     capsys.readouterr()
     assert main(["zoo", "--json"]) == 0
     listed = json.loads(capsys.readouterr().out)
@@ -89,7 +89,7 @@ def test_zoo_add_list_json_and_zoo_names_as_policy_paths(
     assert main(["export", "zoo:ant-medium-wnchl2", "--out", str(out)]) == 0
     assert any(out.iterdir())
     # Replacing an entry keeps one of that name; unknown names are one-line errors.
-    assert main(["zoo", "add", "ant-medium-wnchl2", str(run)]) == 0
+    assert main(["zoo", "add", "ant-medium-wnchl2", str(run), "--fresh", "0"]) == 0
     assert zoo.names() == ["ant-medium-wnchl2"]
     capsys.readouterr()
     assert main(["eval", "zoo:nope"]) == 2
@@ -125,8 +125,35 @@ def test_zoo_add_takes_the_best_tested_mark_not_the_last(
         {"mark": 2000, "evaluations": 1998, "mean": 12.5, "std": 3.0, "episodes": 20},
     ]
     (run / "test_scores.jsonl").write_text("".join(json.dumps(r) + "\n" for r in recs))
-    assert main(["zoo", "add", "ant-medium-nchl", str(run)]) == 0
+    assert main(["zoo", "add", "ant-medium-nchl", str(run), "--fresh", "0"]) == 0
     (e,) = zoo.entries()
     assert (e["evaluations"], e["test_mean"], e["test_std"]) == (990, 30.0, 2.0)
     shipped = wnchl.load_policy(zdir / e["file"])
     assert np.array_equal(shipped.genome(), best.genome())
+
+
+def test_zoo_add_scores_a_best_tested_pick_on_episodes_no_mark_has_seen(
+    tmp_path: Path, monkeypatch, capsys
+) -> None:
+    from wnchl.evaluate import evaluate_policy
+    from wnchl.experiments.marks import fresh_seeds, heldout_seeds
+
+    zdir = tmp_path / "zoo"
+    zdir.mkdir()
+    monkeypatch.setattr(zoo, "ZOO_DIR", zdir)
+    run = _study_run(tmp_path, model="nchl", mw=None)
+    assert not set(fresh_seeds(50)) & set(heldout_seeds(50))
+    assert main(["zoo", "add", "ant-medium-nchl", str(run), "--fresh", "2"]) == 0
+    assert "12.5 ± 3.0 on the held-out episodes" in capsys.readouterr().out
+    (e,) = zoo.entries()
+    # Independently: the same policy on the two fresh episodes.
+    want = evaluate_policy(
+        wnchl.load_policy(run / "recommended.policy"), wnchl.make_task("ant-medium"), fresh_seeds(2)
+    )
+    assert (e["test_mean"], e["test_std"], e["test_episodes"]) == (
+        float(want.mean()),
+        float(want.std()),
+        2,
+    )
+    assert e["evaluations"] == 1998  # still the mark's budget
+    assert main(["zoo", "add", "ant-medium-nchl", str(run), "--fresh", "-1"]) == 2

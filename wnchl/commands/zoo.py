@@ -4,7 +4,11 @@
 mw, strategy, evaluations, test_mean, test_std); ``zoo:NAME`` works wherever a policy
 path does (``wnchl eval zoo:ant-medium-nchl``, ``export``, ``verify``, ``render``).
 ``wnchl zoo add NAME RUN_DIR`` adds a learning-study run's (``wnchl experiment
-learning``) best-tested solution (its mark with the best held-out score) with that score.
+learning``) best-tested solution (its mark with the best held-out score). That pick was
+made on the held-out episodes, so its score there is optimistic: on the Ant the entry's
+``test_mean`` / ``test_std`` come from ``--fresh N`` (default 20) further episodes that no
+mark has seen (``--fresh 0``: the mark's own score). A VSR episode is deterministic on
+its validation terrains, so a VSR entry keeps the mark's score.
 """
 
 from __future__ import annotations
@@ -13,6 +17,7 @@ import argparse
 import json
 from pathlib import Path
 
+from wnchl import limits
 from wnchl.commands.flags import add_json, emit_json
 from wnchl.errors import WnchlError
 from wnchl.outputs import check_output_file
@@ -31,6 +36,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     a.add_argument("name", help="zoo name, e.g. ant-medium-nchl")
     a.add_argument("run_dir", help="a run directory of `wnchl experiment learning`")
     a.add_argument("--dir", default=None, help="zoo directory (default: the package's)")
+    a.add_argument(
+        "--fresh",
+        type=int,
+        default=20,
+        metavar="N",
+        help="Ant: score on N episodes no mark has seen (default 20; 0: the mark's score)",
+    )
+    a.add_argument("--workers", type=int, default=1, help="workers for --fresh (default 1)")
     p.set_defaults(func=run)
 
 
@@ -49,18 +62,40 @@ def _add(args: argparse.Namespace) -> int:
     mark = wnchl.load_policy(source).meta.get("mark")
     rec = scores.get(mark) if isinstance(mark, int) else None
     rec = rec or scores[max(scores)]
+    mean, std, episodes = rec["mean"], rec["std"], rec["episodes"]
+    fresh = limits.integer("--fresh", args.fresh, lo=0)
+    if fresh and not str(cfg.get("task", "")).startswith("vsr"):
+        mean, std, episodes = _fresh_score(
+            source, fresh, limits.integer("--workers", args.workers, lo=1)
+        )
+        print(
+            f"zoo add: picked at {rec['evaluations']} evaluations with {rec['mean']:.1f} "
+            f"± {rec['std']:.1f} on the held-out episodes; {mean:.1f} ± {std:.1f} on "
+            f"{episodes} fresh ones"
+        )
     e = zoo.add(
         args.name,
         source,
         strategy=str(cfg.get("es")),
         evaluations=rec["evaluations"],
-        test_mean=rec["mean"],
-        test_std=rec["std"],
-        test_episodes=rec["episodes"],
+        test_mean=mean,
+        test_std=std,
+        test_episodes=episodes,
         directory=Path(args.dir) if args.dir else None,
     )
     print(f"added zoo:{e['name']} ({e['task']} {e['model']}, test {e['test_mean']:.1f})")
     return 0
+
+
+def _fresh_score(source: Path, episodes: int, workers: int) -> tuple[float, float, int]:
+    import wnchl
+    from wnchl.evaluate import evaluate_policy
+    from wnchl.experiments.marks import fresh_seeds
+
+    policy = wnchl.load_policy(source)
+    task = wnchl.make_task(policy.task, **dict(policy.meta.get("task_kwargs") or {}))
+    s = evaluate_policy(policy, task, fresh_seeds(episodes), workers=min(workers, episodes))
+    return float(s.mean()), float(s.std()), episodes
 
 
 def run(args: argparse.Namespace) -> int:

@@ -59,6 +59,12 @@ def heldout_seeds(n: int) -> list[int]:
     return [seed_for(0, STREAM_TEST, k) for k in range(n)]
 
 
+def fresh_seeds(n: int) -> list[int]:
+    """Seeds of ``n`` Ant episodes that no mark has seen: `wnchl zoo add` scores a
+    best-tested solution there, because it was picked on the held-out episodes."""
+    return [seed_for(1, STREAM_TEST, k) for k in range(n)]
+
+
 def _test_task(name: str, task_kwargs: dict[str, Any], test: HeldOut) -> tuple[Any, list[int]]:
     from wnchl.tasks.base import make_task
 
