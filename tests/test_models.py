@@ -327,25 +327,31 @@ def test_quantize_rounds_half_up_and_saturates() -> None:
 
 
 @pytest.mark.parametrize("activation_dtype,scale", [("int8", 128.0), ("int16", 32768.0)])
-def test_quantised_wnchl_matches_naive_quantised_loops(activation_dtype: str, scale: float) -> None:
+@pytest.mark.parametrize("mw,form", [(2, "slot caches"), (12, "compact caches"), (12, "window")])
+def test_quantised_wnchl_matches_naive_quantised_loops(
+    activation_dtype: str, scale: float, mw: int, form: str, monkeypatch
+) -> None:
     def q(v: float) -> float:
         return min(max(np.floor(v * scale + 0.5), -scale), scale - 1) / scale
 
+    if form == "window":
+        monkeypatch.setattr(wnchl_form, "COMPACT_CACHE_MAX_BYTES", 0)
     rng = np.random.default_rng(11)
     sizes = (4, 6, 3)
-    rules = rng.uniform(-1, 1, (Net(sizes).n_neurons, 5))
+    rules = rng.uniform(-1, 1, (Net(sizes).n_neurons, 5)) * [2.0 / mw, 1, 1, 1, 1]
     obs = rng.normal(size=(60, 4))
-    ctrl = wnchl.make_policy("wnchl", sizes, rules, mw=2).controller(
+    ctrl = wnchl.make_policy("wnchl", sizes, rules, mw=mw).controller(
         activation_dtype=activation_dtype
     )
+    assert ctrl.form == form
     fast = drive(ctrl, obs)
-    slow = drive(NaiveWNcHL(sizes, rules, 2, q=q), obs)
+    slow = drive(NaiveWNcHL(sizes, rules, mw, q=q), obs)
     # Both round the same float64 values; a tie can flip only on a 1e-16 difference.
     assert np.max(np.abs(fast - slow)) < 1e-9
     assert np.all(fast * scale == np.round(fast * scale))  # on the fixed-point grid
     for a in ctrl.activations:
         assert np.all(a * scale == np.round(a * scale))
-    plain = drive(wnchl.make_policy("wnchl", sizes, rules, mw=2).controller(), obs)
+    plain = drive(wnchl.make_policy("wnchl", sizes, rules, mw=mw).controller(), obs)
     assert 0 < np.max(np.abs(fast - plain)) < 50 / scale
 
 
