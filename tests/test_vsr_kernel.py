@@ -6,6 +6,7 @@ observation stream within a few hundred steps; the episodes here are long enough
 include CCD events (counted) and ground contact.
 """
 
+import gc
 import math
 
 import numpy as np
@@ -32,40 +33,39 @@ def _controller(kind, task, seed):
             pass
 
         def step(self, obs):
-            return rng.uniform(-1.5, 1.5, task.sizes[-1])
+            a = rng.uniform(-1.5, 1.5, task.sizes[-1])
+            if kind == "bad":  # and NaN / ±inf signals, now and then
+                a[rng.random(a.shape) < 0.1] = np.nan
+                a[rng.random(a.shape) < 0.05] = np.inf
+                a[rng.random(a.shape) < 0.05] = -np.inf
+            return a
 
     return Random()
 
 
 def _episode(monkeypatch, use_kernel, preset, terrain, kind, seed, steps):
     monkeypatch.setattr(VSREnv, "use_kernel", use_kernel)
-    events = []
-    original = ccd.RobotCCD.events
-
-    def counted(self, rows):
-        out = original(self, rows)
-        events.append(len(out))
-        return out
-
-    monkeypatch.setattr(ccd.RobotCCD, "events", counted)
     task = make_task(preset, terrain=terrain)
     env = task.make_env(0)
     ctrl = _controller(kind, task, seed)
     ctrl.reset()
     obs, info = env.reset(seed=seed)
     assert (env._kernel is not None) == use_kernel
-    stream, xs = [obs], [info["x"]]
+    stream, xs, contacts = [obs], [info["x"]], []
     for _ in range(steps):
         obs, _, _, _, info = env.step(ctrl.step(obs))
         stream.append(obs)
         xs.append(info["x"])
+        # ground contacts as counted by the callbacks (C with the kernel, Python without)
+        contacts.append(np.concatenate([env.sensors._contacts, env._ccd.touching.ravel()]))
+    assert sum(c[: env.action_size].sum() for c in contacts) > 0  # the robot touched ground
     state = env.sensors.read_state()
     if env._kernel is None:
         # The kernel computes the springs' parameters right after sensing (for the
         # next step), the reference just before the step: bring it to the same point.
         env._update_springs()
     fields = env._fields.copy()
-    return np.array(stream), np.array(xs), state, fields, sum(events)
+    return np.array(stream), np.array(xs), state, fields, np.array(contacts), env.ccd_events
 
 
 @needs_kernel
@@ -75,16 +75,52 @@ def _episode(monkeypatch, use_kernel, preset, terrain, kind, seed, steps):
         ("vsr-biped-high", "hilly-3-30-0", "nchl", 0, 240),
         ("vsr-biped-low", "flat", "random", 3, 150),
         ("vsr-worm-high", "hilly-3-30-1", "nchl", 1, 120),
+        ("vsr-biped-medium", "flat", "bad", 4, 150),
     ],
 )
 def test_kernel_and_fallback_give_the_same_bits(monkeypatch, preset, terrain, kind, seed, steps):
     fast = _episode(monkeypatch, True, preset, terrain, kind, seed, steps)
     ref = _episode(monkeypatch, False, preset, terrain, kind, seed, steps)
-    for a, b in zip(fast[:4], ref[:4], strict=True):
+    for a, b in zip(fast[:5], ref[:5], strict=True):
         assert a.tobytes() == b.tobytes()
-    assert fast[4] == ref[4]
+    assert fast[5] == ref[5]
     if preset.startswith("vsr-biped"):
-        assert fast[4] > 0  # the CCD pass did move bodies in these episodes
+        assert fast[5] > 0  # the CCD pass did move bodies in these episodes
+
+
+@needs_kernel
+def test_python_contact_callbacks_with_the_kernel_step(monkeypatch):
+    # The kernel's table of live kernels full: contacts counted in Python, same bits.
+    monkeypatch.setattr(kernel.StepKernel, "arm", lambda self, space, a, b: False)
+    fast = _episode(monkeypatch, True, "vsr-biped-high", "hilly-3-30-0", "nchl", 0, 150)
+    monkeypatch.undo()
+    ref = _episode(monkeypatch, False, "vsr-biped-high", "hilly-3-30-0", "nchl", 0, 150)
+    for a, b in zip(fast[:5], ref[:5], strict=True):
+        assert a.tobytes() == b.tobytes()
+
+
+@needs_kernel
+def test_spaces_freed_after_their_kernel_are_safe():
+    # A space reports separations when it is freed, possibly after its kernel: the C
+    # callbacks must then do nothing. Worlds dropped in contact, collected, then reused.
+    task = make_task("vsr-biped-low", terrain="flat")
+    for seed in range(4):
+        env = task.make_env(0)
+        env.reset(seed=seed)
+        for _ in range(90):  # lands: in contact when dropped
+            env.step(np.zeros(env.action_size))
+        assert env.sensors._contacts.sum() > 0
+        env.reset(seed=seed + 1)  # a fresh world while the old one is in contact
+        del env
+        gc.collect()
+    ffi, lib = kernel.load()
+    k = ffi.new("vsr_t *")
+    ident, other = lib.vsr_register(k), lib.vsr_register(k)
+    assert ident != 0 and other not in (0, ident)
+    lib.vsr_unregister(ident)
+    lib.vsr_unregister(other)
+    lib.vsr_on_begin(ffi.NULL, ffi.NULL, ffi.cast("void *", ident))  # gone: no effect
+    lib.vsr_on_separate(ffi.NULL, ffi.NULL, ffi.cast("void *", ident))
 
 
 @needs_kernel

@@ -91,6 +91,8 @@ class VSREnv(gymnasium.Env):
     """
 
     metadata = {"dt": DT, "render_modes": ["rgb_array"], "render_fps": round(1.0 / DT)}
+    physics_step = DT / SUBSTEPS  # s per chipmunk step
+    substeps = SUBSTEPS
     fast_springs = True  # False: set spring fields through pymunk (reference path, tests)
     use_kernel = True  # False: the numpy reference instead of the compiled kernel (tests)
 
@@ -194,12 +196,7 @@ class VSREnv(gymnasium.Env):
                 for i in range(len(built.corner_shapes))
                 for k, c in enumerate(_ccd.JAVA_CORNERS)
             }
-        space.on_collision(
-            ROBOT_COLLISION,
-            GROUND_COLLISION,
-            begin=self._on_begin,
-            separate=self._on_separate,
-        )
+        self._quads = quads
         self.space, self.built, self.terrain = space, built, terrain
         self._writer = SpringFieldWriter(built.springs, fast=self.fast_springs)
         self._soft = built.soft
@@ -212,9 +209,18 @@ class VSREnv(gymnasium.Env):
         # The compiled per-step kernel (same bits as the numpy reference), when there is one.
         self._kernel: kernel.StepKernel | None = None
         kern = kernel.load() if self.use_kernel and self._writer.fast else None
-        if kern is not None:
-            self._kernel = kernel.StepKernel(kern, self.sensors, self._soft, self._writer, self)
+        if kern is not None and kernel.layout_ok():
+            self._kernel = kernel.StepKernel(kern, self)
+        # The compiled step counts the ground contacts in C callbacks when it can.
+        if self._kernel is None or not self._kernel.arm(space, ROBOT_COLLISION, GROUND_COLLISION):
+            space.on_collision(
+                ROBOT_COLLISION,
+                GROUND_COLLISION,
+                begin=self._on_begin,
+                separate=self._on_separate,
+            )
         self.sensors.kernel = self._kernel
+        self.ccd_events = 0
         return built
 
     def _on_begin(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
@@ -241,6 +247,7 @@ class VSREnv(gymnasium.Env):
         events = ccd.events(rows if ccd._kernel is not None else rows.tolist())
         if not events:
             return False
+        self.ccd_events += len(events)
         moves: dict[int, list[float]] = {}
         for sq, t1, new in events:
             body, dx, dy, dth = ccd.share(sq, t1, new, rows.tolist())
@@ -287,14 +294,13 @@ class VSREnv(gymnasium.Env):
         self._steps = 0
         self.action = np.zeros(self.robot.n_voxels)
         self._x0 = float(self.sensors.read_state()[:, COL_POS][built.corner_body].mean())
-        self.sensors.predict()
         if self._kernel is not None:
-            self._kernel.rest(self.action)
-            self._kernel.springs()
+            obs = self._kernel_step(self.action, first=True)
         else:
+            self.sensors.predict()
             self._update_springs()
-        self._advance()
-        obs = self._after_step()
+            self._advance()
+            obs = self._after_step()
         self._x = self.sensors.x_sum() * self._inv_n
         return obs, self._info(terrain=terrain.name)
 
@@ -338,25 +344,13 @@ class VSREnv(gymnasium.Env):
             raise WnchlError(
                 f"VSR action has {a.shape[0]} values, the robot has {self.action_size} voxels"
             )
-        # Clip first: max/min keep a NaN, which the sum then reveals (nan_to_num before
-        # or after clipping gives the same signal: NaN -> 0, ±inf -> ±1).
-        a = np.maximum(a, -1.0)
-        np.minimum(a, 1.0, out=a)
-        if not math.isfinite(np.add.reduce(a)):
-            a = np.nan_to_num(a, nan=0.0)
-        self.action = a
-        if self._kernel is not None:  # rest lengths; k and c' came with the last reading
-            self._kernel.rest(a)
-        else:
-            # rest − ((rest − min)·f⁺ + (max − rest)·f⁻), f⁺ = max(f, 0), f⁻ = min(f, 0): one
-            # term is an exact 0, so this is rest − (rest − min)·f or rest + (max − rest)·(−f).
-            fp, fm = np.maximum(a, 0.0)[:, None], np.minimum(a, 0.0)[:, None]
-            self._rest_rows[:] = self._rest - (self._span[0] * fp + self._span[1] * fm)
-            self._update_springs()
         x_before = self._x
-        self._advance()
+        if self._kernel is not None:  # the whole step in one C call (same bits)
+            obs = self._kernel_step(a, first=False)
+        else:
+            self._reference_step(a)
+            obs = self._after_step()
         self._steps += 1
-        obs = self._after_step()
         x = self.sensors.x_sum() * self._inv_n
         if not math.isfinite(x):  # the physics blew up: end the episode, keep the last x
             obs = np.nan_to_num(obs, nan=0.5, posinf=1.0, neginf=0.0)
@@ -364,6 +358,38 @@ class VSREnv(gymnasium.Env):
         self._x = x
         info = {"x": x, "x0": self._x0, "t": (self._steps + 1) * DT, "steps": self._steps}
         return obs, x - x_before, False, self._steps >= self.episode_steps, info
+
+    def _kernel_step(self, a: np.ndarray, first: bool) -> np.ndarray:
+        """The compiled step (``vsr_step``): clip, rest lengths, physics, CCD, sensing."""
+        kern = self._kernel
+        assert kern is not None
+        kern.act_in[:] = a
+        s = self.sensors
+        count = s._count
+        if count >= len(s._nv):
+            s._lengths(2 * count)
+            kern.bind_lengths(s)
+        s._count = count + 1
+        s._xsum = kern.step(count, first)
+        self.ccd_events += kern.k.n_events
+        self.action = kern.act.copy()
+        return kern.obs.copy()
+
+    def _reference_step(self, a: np.ndarray) -> None:
+        """The numpy / Python reference of ``vsr_step`` up to the physics step."""
+        # Clip first: max/min keep a NaN, which the sum then reveals (nan_to_num before
+        # or after clipping gives the same signal: NaN -> 0, ±inf -> ±1).
+        a = np.maximum(a, -1.0)
+        np.minimum(a, 1.0, out=a)
+        if not math.isfinite(np.add.reduce(a)):
+            a = np.nan_to_num(a, nan=0.0)
+        self.action = a
+        # rest − ((rest − min)·f⁺ + (max − rest)·f⁻), f⁺ = max(f, 0), f⁻ = min(f, 0): one
+        # term is an exact 0, so this is rest − (rest − min)·f or rest + (max − rest)·(−f).
+        fp, fm = np.maximum(a, 0.0)[:, None], np.minimum(a, 0.0)[:, None]
+        self._rest_rows[:] = self._rest - (self._span[0] * fp + self._span[1] * fm)
+        self._update_springs()
+        self._advance()
 
     def _info(self, **extra: object) -> dict:
         return {

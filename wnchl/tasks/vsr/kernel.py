@@ -18,6 +18,13 @@ typedef struct { uintptr_t group; unsigned int categories; unsigned int mask; } 
 typedef struct { void *shape; vsr_vect point; vsr_vect normal; double alpha; } vsr_query_info;
 typedef void *(*vsr_query_fn)(void *space, vsr_vect a, vsr_vect b, double radius,
                               vsr_filter filter, vsr_query_info *out);
+typedef void (*vsr_space_step_fn)(void *space, double dt);
+typedef void (*vsr_each_body_fn)(void *space, void *iter, void *data);
+typedef double (*vsr_get_angle_fn)(const void *body);
+typedef void (*vsr_set_angle_fn)(void *body, double angle);
+typedef vsr_vect (*vsr_get_pos_fn)(const void *body);
+typedef void (*vsr_set_pos_fn)(void *body, vsr_vect p);
+typedef void (*vsr_shapes_fn)(const void *arb, void **a, void **b);
 typedef struct {
     int n_vox, n_springs, stride, col_angle, col_pos, col_vel, col_w;
     double h;
@@ -26,7 +33,7 @@ typedef struct {
     double *cs, *rot, *org, *sv;
     double *centre, *axis, *pre_a;
     double *touch_ring, *vel_ring;
-    const double *contacts;
+    double *contacts;
     int touch_window, vel_window;
     double *f, *pre;
     int n_lidar;
@@ -43,11 +50,48 @@ typedef struct {
     double *field_base;
     const long long *field_index;
     const double *rest0, *span0, *span1;
+    const double *act_in;
+    double *act, *rest_out;
+    vsr_space_step_fn space_step;
+    double dt;
+    int substeps;
+    vsr_each_body_fn each_body;
+    void *body_iter, *batch;
+    int *raw_num;
+    double **raw_arr;
+    const int *nt_len, *nv_len;
+    double *obs;
+    const long long *obs_index;
+    int n_obs;
+    int ccd, n_squares, n_quads;
+    const int *sq_row, *sq_body;
+    const double *sq_off, *body_cog, *quads, *qbox;
+    unsigned char *touch;
+    double *events;
+    double ccd_h, sq_half, sq_radius, sq_inv_m, sq_inv_i, sq_mass, sq_inertia;
+    const double *body_mass, *body_moment;
+    void **body_ptr;
+    vsr_get_angle_fn get_angle;
+    vsr_set_angle_fn set_angle;
+    vsr_get_pos_fn get_pos;
+    vsr_set_pos_fn set_pos;
+    double *moves;
+    int *move_order, *move_slot;
+    vsr_shapes_fn arb_shapes;
+    int n_robot_shapes, n_ground_shapes;
+    const uintptr_t *robot_shape, *ground_shape;
+    const int *robot_voxel, *robot_square, *ground_quad;
+    int n_events;
 } vsr_t;
 void vsr_predict(vsr_t *k, const double *raw);
 double vsr_sense(vsr_t *k, int count, int nt, int nv);
 void vsr_springs(vsr_t *k);
 void vsr_rest(vsr_t *k, const double *f, double *rest);
+double vsr_step(vsr_t *k, int count, int first);
+uintptr_t vsr_register(vsr_t *k);
+void vsr_unregister(uintptr_t id);
+void vsr_on_begin(void *arb, void *space, void *data);
+void vsr_on_separate(void *arb, void *space, void *data);
 int vsr_toi(const double *rows, int n_squares, const int *sq_row, const int *sq_body,
             const double *sq_off, const double *cog, double h, double sq_half, double sq_radius,
             double inv_m, double inv_i, int n_quads, const double *quads, const double *qbox,
@@ -81,18 +125,36 @@ def load() -> tuple[Any, Any] | None:
     return _load()
 
 
-class StepKernel:
-    """Binds the kernel to one episode's buffers (sensors, springs, chipmunk's fields).
+def layout_ok() -> bool:
+    """pymunk's batch float array is ``{int num, max; double *arr}`` (vsr_step reads it)."""
+    from pymunk._chipmunk_cffi import ffi as pffi
 
-    Every pointer goes to an array that the sensors, springs or env own (kept alive
-    here too), so both paths read and write the same memory.
+    fields = dict(pffi.typeof("pmFloatArray").fields)
+    return (
+        pffi.sizeof("pmFloatArray") == 16
+        and fields["num"].offset == 0
+        and fields["arr"].offset == 8
+        and pffi.sizeof("cpVect") == 16
+    )
+
+
+class StepKernel:
+    """Binds the kernel to one episode's world and buffers (sensors, springs, CCD, chipmunk).
+
+    Every pointer goes to an array that the sensors, springs, CCD or env own (kept alive
+    here too), so the compiled step and the reference read and write the same memory.
+    ``step`` is the whole control step in one call (``vsr_step``); the ground contacts
+    are then counted by C collision callbacks installed on the space (``arm``), which
+    this object disarms when it goes (the space may outlive it and still report
+    separations when it is freed).
     """
 
-    def __init__(self, kern: tuple[Any, Any], sensors: Any, soft: Any, writer: Any, env: Any):
+    def __init__(self, kern: tuple[Any, Any], env: Any) -> None:
         import numpy as np
         from pymunk._chipmunk_cffi import ffi as pffi
         from pymunk._chipmunk_cffi import lib as plib
 
+        from wnchl.tasks.vsr import ccd as ccd_mod
         from wnchl.tasks.vsr import sensors as sm
 
         ffi, lib = kern
@@ -106,7 +168,13 @@ class StepKernel:
             self._keep.append(arr)
             return ffi.cast(f"{ctype} *", ffi.from_buffer(arr))
 
-        s = sensors
+        def fn(name: str, ctype: str) -> Any:  # a chipmunk / pymunk function, by address
+            return ffi.cast(ctype, int(pffi.cast("uintptr_t", pffi.addressof(plib, name))))
+
+        def addr(cdata: Any, ctype: str = "void *") -> Any:  # a pymunk pointer, for our ffi
+            return ffi.cast(ctype, int(pffi.cast("uintptr_t", cdata)))
+
+        s, soft, writer = env.sensors, env._soft, env._writer
         n = s.n
         k.n_vox, k.n_springs, k.stride = n, soft.n, sm._STRIDE
         k.col_angle, k.col_pos, k.col_vel, k.col_w = sm.COL_ANGLE, sm.COL_POS, sm.COL_VEL, sm.COL_W
@@ -122,13 +190,12 @@ class StepKernel:
         k.n_lidar = len(s.lidar_voxels)
         k.lidar_voxels = ptr(np.ascontiguousarray(s.lidar_voxels, dtype=np.intc), "int")
         k.ray = ptr(np.ascontiguousarray(s._ray))
-        k.space = ffi.cast("void *", int(pffi.cast("uintptr_t", s._space_ptr)))
-        fn = pffi.cast("uintptr_t", pffi.addressof(plib, "cpSpaceSegmentQueryFirst"))
-        k.query = ffi.cast("vsr_query_fn", int(fn))
+        k.space = addr(s._space_ptr)
+        k.query = fn("cpSpaceSegmentQueryFirst", "vsr_query_fn")
         k.filter.group = int(s._flt.group)
         k.filter.categories = int(s._flt.categories)
         k.filter.mask = int(s._flt.mask)
-        k.info = ffi.cast("vsr_query_info *", int(pffi.cast("uintptr_t", s._ray_info)))
+        k.info = addr(s._ray_info, "vsr_query_info *")
         self._info_owner = s._ray_info
         k.spring_row = ptr(np.ascontiguousarray(soft.rows.T, dtype=np.intc), "int")
         k.anchor = ptr(np.ascontiguousarray(soft.anchor.transpose(1, 0, 2)))
@@ -148,6 +215,109 @@ class StepKernel:
         k.span1 = ptr(np.ascontiguousarray(np.tile(env._span[1], n)))
         self._rest_out = ptr(env._fields[0])
         self._ffi_from = ffi.from_buffer
+
+        # -- the whole step ---------------------------------------------------------
+        self.act_in, self.act = np.zeros(n), np.zeros(n)
+        k.act_in, k.act, k.rest_out = ptr(self.act_in), ptr(self.act), self._rest_out
+        k.space_step = fn("cpSpaceStep", "vsr_space_step_fn")
+        k.dt, k.substeps = env.physics_step, env.substeps
+        k.each_body = fn("cpSpaceEachBody", "vsr_each_body_fn")
+        k.body_iter = fn("pmSpaceBodyGetIteratorFuncBatched", "void *")
+        k.batch = addr(s._batch)
+        float_arr = s._buffer._float_arr  # pmFloatArray *: its data moves when it grows
+        self._batch_owner = (s._buffer, s._batch)
+        k.raw_num = addr(pffi.addressof(float_arr, "num"), "int *")
+        k.raw_arr = addr(pffi.addressof(float_arr, "arr"), "double **")
+        self.bind_lengths(s)
+        self.obs = np.zeros(len(s._gather))
+        k.obs, k.n_obs = ptr(self.obs), len(self.obs)
+        k.obs_index = ptr(np.ascontiguousarray(s._gather, dtype=np.int64), "long long")
+        built = env.built
+        bodies = built.bodies
+        k.body_mass = ptr(np.array([b.mass for b in bodies], dtype=np.float64))
+        k.body_moment = ptr(np.array([b.moment for b in bodies], dtype=np.float64))
+        self._body_ptrs = ffi.new("void *[]", [addr(b._body) for b in bodies])
+        k.body_ptr = self._body_ptrs
+        k.get_angle = fn("cpBodyGetAngle", "vsr_get_angle_fn")
+        k.set_angle = fn("cpBodySetAngle", "vsr_set_angle_fn")
+        k.get_pos = fn("cpBodyGetPosition", "vsr_get_pos_fn")
+        k.set_pos = fn("cpBodySetPosition", "vsr_set_pos_fn")
+        self._moves = np.zeros(3 * len(bodies))
+        k.moves = ptr(self._moves)
+        k.move_order = ptr(np.zeros(len(bodies), dtype=np.intc), "int")
+        k.move_slot = ptr(np.full(len(bodies), -1, dtype=np.intc), "int")
+        ccd = env._ccd
+        k.ccd = int(ccd is not None)
+        if ccd is not None:
+            sq_row, sq_body, sq_off, cog_a, quads_a, boxes_a = ccd._tables
+            k.n_squares, k.n_quads = len(ccd.squares), len(ccd.quads)
+            k.sq_row, k.sq_body = ptr(sq_row, "int"), ptr(sq_body, "int")
+            k.sq_off, k.body_cog = ptr(sq_off), ptr(cog_a)
+            k.quads, k.qbox = ptr(quads_a), ptr(boxes_a)
+            k.touch = ptr(ccd.touching, "unsigned char")
+            k.events = ptr(ccd._out)
+            k.ccd_h = ccd.h
+            k.sq_half, k.sq_radius = ccd_mod.SQUARE * 0.5, ccd_mod.SQUARE_RADIUS
+            k.sq_inv_m, k.sq_inv_i = ccd_mod.SQUARE_INV_M, ccd_mod.SQUARE_INV_I
+            k.sq_mass, k.sq_inertia = ccd_mod._MASS, ccd_mod._INERTIA
+        # Contact tables: robot shapes -> (voxel, CCD square), ground shapes -> quad.
+        robot = [
+            (int(pffi.cast("uintptr_t", shp._shape)), i, 4 * i + j)
+            for i, shapes in enumerate(built.corner_shapes)
+            for j, shp in enumerate(shapes[c] for c in ccd_mod.JAVA_CORNERS)
+        ]
+        robot.sort()
+        ground = sorted(
+            (int(pffi.cast("uintptr_t", q._shape)), j) for j, q in enumerate(env._quads)
+        )
+        k.arb_shapes = fn("cpArbiterGetShapes", "vsr_shapes_fn")
+        k.n_robot_shapes, k.n_ground_shapes = len(robot), len(ground)
+        k.robot_shape = ptr(np.array([r[0] for r in robot], dtype=np.uintp), "uintptr_t")
+        k.robot_voxel = ptr(np.array([r[1] for r in robot], dtype=np.intc), "int")
+        k.robot_square = ptr(np.array([r[2] for r in robot], dtype=np.intc), "int")
+        k.ground_shape = ptr(np.array([g[0] for g in ground], dtype=np.uintp), "uintptr_t")
+        k.ground_quad = ptr(np.array([g[1] for g in ground], dtype=np.intc), "int")
+        self._step = lib.vsr_step
+        self._id = 0
+
+    def arm(self, space: Any, type_a: int, type_b: int) -> bool:
+        """Count the ground contacts of ``space`` (collision types a, b) in C; False if
+        the kernel's table of live kernels is full (then count them in Python)."""
+        from pymunk._chipmunk_cffi import ffi as pffi
+        from pymunk._chipmunk_cffi import lib as plib
+
+        def cfn(name: str) -> Any:
+            return pffi.cast(
+                "cpCollisionBeginFunc", int(self.ffi.cast("uintptr_t", getattr(self.lib, name)))
+            )
+
+        self._id = int(self.lib.vsr_register(self.k))
+        if self._id == 0:
+            return False
+        h = plib.cpSpaceAddCollisionHandler(space._space, type_a, type_b)
+        h.userData = pffi.cast("void *", self._id)
+        h.beginFunc = cfn("vsr_on_begin")
+        h.separateFunc = cfn("vsr_on_separate")
+        return True
+
+    def __del__(self) -> None:
+        # Leave the table before our memory goes: later callbacks do nothing.
+        if self._id:
+            self.lib.vsr_unregister(self._id)
+
+    def bind_lengths(self, s: Any) -> None:
+        """Point the kernel at the sensors' window-length tables (after they grow)."""
+        self._nt, self._nv = s._nt_arr, s._nv_arr
+        self.k.nt_len = self.ffi.cast("int *", self.ffi.from_buffer(self._nt))
+        self.k.nv_len = self.ffi.cast("int *", self.ffi.from_buffer(self._nv))
+
+    def step(self, count: int, first: bool) -> float:
+        """One control step on ``act_in`` (see vsr_step); returns Σ centre x."""
+        return self._step(self.k, count, first)
+
+    @property
+    def n_events(self) -> int:
+        return int(self.k.n_events)
 
     def predict(self, raw: Any) -> None:
         self.lib.vsr_predict(self.k, self.ffi.cast("double *", self._ffi_from(raw)))

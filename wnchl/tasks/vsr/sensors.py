@@ -373,8 +373,10 @@ class SensorBank:
         return int(self._nt[k]), int(self._nv[k])
 
     def _lengths(self, count: int) -> None:
-        self._nt = window_lengths(TOUCH_INTERVAL, count).tolist()
-        self._nv = window_lengths(VELOCITY_INTERVAL, count).tolist()
+        # int arrays for the compiled step, lists for the reference (cheap to index)
+        self._nt_arr = window_lengths(TOUCH_INTERVAL, count).astype(np.intc)
+        self._nv_arr = window_lengths(VELOCITY_INTERVAL, count).astype(np.intc)
+        self._nt, self._nv = self._nt_arr.tolist(), self._nv_arr.tolist()
 
     @property
     def corners(self) -> np.ndarray:

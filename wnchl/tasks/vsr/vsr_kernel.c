@@ -380,6 +380,13 @@ typedef struct { uintptr_t group; unsigned int categories; unsigned int mask; } 
 typedef struct { void *shape; vsr_vect point; vsr_vect normal; double alpha; } vsr_query_info;
 typedef void *(*vsr_query_fn)(void *space, vsr_vect a, vsr_vect b, double radius,
                               vsr_filter filter, vsr_query_info *out);
+typedef void (*vsr_space_step_fn)(void *space, double dt);
+typedef void (*vsr_each_body_fn)(void *space, void *iter, void *data);
+typedef double (*vsr_get_angle_fn)(const void *body);
+typedef void (*vsr_set_angle_fn)(void *body, double angle);
+typedef vsr_vect (*vsr_get_pos_fn)(const void *body);
+typedef void (*vsr_set_pos_fn)(void *body, vsr_vect p);
+typedef void (*vsr_shapes_fn)(const void *arb, void **a, void **b);
 
 typedef struct {
     /* sizes */
@@ -394,7 +401,7 @@ typedef struct {
     double *centre, *axis, *pre_a;
     /* windows: ring buffers (rows of n_vox, written twice, as sensors.py) */
     double *touch_ring, *vel_ring; /* vel: 2 per voxel */
-    const double *contacts;
+    double *contacts;
     int touch_window, vel_window;
     /* F = [vx vy interleaved (2N) | a (N) | t (N) | lidar 3 per lidar voxel]; pre = first 3N */
     double *f, *pre;
@@ -416,6 +423,43 @@ typedef struct {
     double *field_base;
     const long long *field_index;
     const double *rest0, *span0, *span1; /* per spring */
+    /* Part 3 (vsr_step): signals as given and clipped, the rest lengths' copy */
+    const double *act_in;
+    double *act, *rest_out;
+    /* chipmunk: its step, and pymunk's batched body read (the float array's count and data) */
+    vsr_space_step_fn space_step;
+    double dt;
+    int substeps;
+    vsr_each_body_fn each_body;
+    void *body_iter, *batch;
+    int *raw_num;
+    double **raw_arr;
+    /* window lengths per reading; the observation: f gathered */
+    const int *nt_len, *nv_len;
+    double *obs;
+    const long long *obs_index;
+    int n_obs;
+    /* the TOI pass (vsr_toi's tables) and its corrections of the bodies */
+    int ccd, n_squares, n_quads;
+    const int *sq_row, *sq_body;
+    const double *sq_off, *body_cog, *quads, *qbox;
+    unsigned char *touch;
+    double *events;
+    double ccd_h, sq_half, sq_radius, sq_inv_m, sq_inv_i, sq_mass, sq_inertia;
+    const double *body_mass, *body_moment;
+    void **body_ptr;
+    vsr_get_angle_fn get_angle;
+    vsr_set_angle_fn set_angle;
+    vsr_get_pos_fn get_pos;
+    vsr_set_pos_fn set_pos;
+    double *moves;
+    int *move_order, *move_slot;
+    /* contact callbacks: robot and ground shapes (sorted addresses) and what they map to */
+    vsr_shapes_fn arb_shapes;
+    int n_robot_shapes, n_ground_shapes;
+    const uintptr_t *robot_shape, *ground_shape;
+    const int *robot_voxel, *robot_square, *ground_quad;
+    int n_events;
 } vsr_t;
 
 static double expit(double x) { return 1.0 / (1.0 + exp(-x)); }
@@ -568,4 +612,214 @@ void vsr_rest(vsr_t *k, const double *f, double *rest)
             k->field_base[k->field_index[j]] = rest[j];
         }
     }
+}
+
+/* Part 3: the whole control step in one call (env.py's reference path, in the same
+ * order): the rest lengths for the clipped signals, chipmunk's step, the predicted
+ * state, dyn4j's TOI pass and its corrections of the bodies, the reading (sensors,
+ * windows, lidar) and the springs' parameters for the next step, the observation.
+ * Chipmunk is called through function pointers taken from pymunk's library, and the
+ * ground contacts are counted by C collision callbacks (vsr_on_begin / separate). */
+
+/* Python's float % (the result takes the divisor's sign), as ccd.RobotCCD.share uses. */
+static double py_mod(double v, double w)
+{
+    double m = fmod(v, w);
+    if (m != 0.0) {
+        if ((w < 0) != (m < 0)) m += w;
+    } else {
+        m = copysign(0.0, w);
+    }
+    return m;
+}
+
+/* Read every body (pymunk's batched iterator into its float array), then predict. */
+static void read_predict(vsr_t *k)
+{
+    *k->raw_num = 0;
+    k->each_body(k->space, k->body_iter, k->batch);
+    vsr_predict(k, *k->raw_arr);
+}
+
+/* ccd.RobotCCD.share for each event, summed per body in order of first appearance, then
+ * applied as env._toi does (angle first, then the origin). */
+static void apply_events(vsr_t *k, int n)
+{
+    int e, j, n_moved = 0;
+    for (e = 0; e < n; e++) {
+        const double *o = k->events + 13 * e;
+        const double *t1 = o + 1, *nw = o + 7; /* m00 m01 m10 m11 x y */
+        int s = (int)o[0], row = k->sq_row[s], body = k->sq_body[s];
+        double dx = nw[4] - t1[4], dy = nw[5] - t1[5];
+        double dth = atan2(nw[2], nw[0]) - atan2(t1[2], t1[0]);
+        double big_m = k->body_mass[body], big_i = k->body_moment[body];
+        double *acc;
+        dth = py_mod(dth + VSR_PI, VSR_TWO_PI) - VSR_PI;
+        if (!(big_m <= k->sq_mass * 1.0000001)) { /* welded to others: the weld's share */
+            const double *r = k->cs + 6 * row;
+            double a = r[0], x = r[1], y = r[2], vx = r[3], vy = r[4], w = r[5];
+            double gx = k->body_cog[2 * body], gy = k->body_cog[2 * body + 1];
+            double cs = cos(a + k->ccd_h * w), sn = sin(a + k->ccd_h * w);
+            double rx = t1[4] - (x + k->ccd_h * vx + (cs * gx - sn * gy));
+            double ry = t1[5] - (y + k->ccd_h * vy + (sn * gx + cs * gy));
+            double q = k->sq_mass / big_m;
+            double th = (k->sq_inertia * dth + k->sq_mass * (rx * dy - ry * dx)) / big_i;
+            dx = dx * q;
+            dy = dy * q;
+            dth = th;
+        }
+        if (k->move_slot[body] < 0) {
+            k->move_slot[body] = n_moved;
+            k->move_order[n_moved++] = body;
+            k->moves[3 * body] = 0.0;
+            k->moves[3 * body + 1] = 0.0;
+            k->moves[3 * body + 2] = 0.0;
+        }
+        acc = k->moves + 3 * body;
+        acc[0] += dx;
+        acc[1] += dy;
+        acc[2] += dth;
+    }
+    for (j = 0; j < n_moved; j++) {
+        int body = k->move_order[j];
+        void *b = k->body_ptr[body];
+        const double *acc = k->moves + 3 * body;
+        vsr_vect p;
+        k->set_angle(b, k->get_angle(b) + acc[2]);
+        p = k->get_pos(b);
+        p.x = p.x + acc[0];
+        p.y = p.y + acc[1];
+        k->set_pos(b, p);
+        k->move_slot[body] = -1;
+    }
+}
+
+/* One control step (first != 0: the step of reset, whose springs come from the state
+ * read now). count: readings so far. Returns the sum of the voxel centres' x; the
+ * number of CCD events is left in k->n_events. */
+double vsr_step(vsr_t *k, int count, int first)
+{
+    int i, s, n = 0;
+    double x;
+    for (i = 0; i < k->n_vox; i++) {
+        double v = k->act_in[i];
+        if (v != v) {
+            v = 0.0; /* NaN: no signal (np.nan_to_num after the clip) */
+        } else {
+            v = v < -1.0 ? -1.0 : v;
+            v = v > 1.0 ? 1.0 : v;
+        }
+        k->act[i] = v;
+    }
+    vsr_rest(k, k->act, k->rest_out);
+    if (first) {
+        read_predict(k);
+        vsr_springs(k);
+    }
+    for (s = 0; s < k->substeps; s++) k->space_step(k->space, k->dt);
+    read_predict(k);
+    if (k->ccd) {
+        n = vsr_toi(k->cs, k->n_squares, k->sq_row, k->sq_body, k->sq_off, k->body_cog,
+                    k->ccd_h, k->sq_half, k->sq_radius, k->sq_inv_m, k->sq_inv_i, k->n_quads,
+                    k->quads, k->qbox, k->touch, k->events, k->n_squares);
+        if (n > 0) {
+            apply_events(k, n);
+            read_predict(k);
+        }
+    }
+    k->n_events = n;
+    x = vsr_sense(k, count, k->nt_len[count], k->nv_len[count]);
+    vsr_springs(k);
+    for (i = 0; i < k->n_obs; i++) k->obs[i] = k->f[k->obs_index[i]];
+    return x;
+}
+
+/* Index of shape p in a sorted table, or -1. */
+static int find_shape(const uintptr_t *keys, int n, uintptr_t p)
+{
+    int lo = 0, hi = n - 1;
+    while (lo <= hi) {
+        int mid = lo + (hi - lo) / 2;
+        if (keys[mid] == p) return mid;
+        if (keys[mid] < p) lo = mid + 1;
+        else hi = mid - 1;
+    }
+    return -1;
+}
+
+/* sensors.on_begin / on_separate and the CCD's contact counts (env._on_begin). */
+static void count_contact(vsr_t *k, void *arb, int delta)
+{
+    void *a = NULL, *b = NULL;
+    int ra, rb, r, ga, gb, g;
+    k->arb_shapes(arb, &a, &b);
+    ra = find_shape(k->robot_shape, k->n_robot_shapes, (uintptr_t)a);
+    rb = find_shape(k->robot_shape, k->n_robot_shapes, (uintptr_t)b);
+    r = ra >= 0 ? ra : rb;
+    if (r >= 0) {
+        double *c = k->contacts + k->robot_voxel[r];
+        if (delta > 0) *c += 1;
+        else if (*c > 0) *c -= 1;
+    }
+    if (!k->ccd) return;
+    gb = find_shape(k->ground_shape, k->n_ground_shapes, (uintptr_t)b);
+    ga = find_shape(k->ground_shape, k->n_ground_shapes, (uintptr_t)a);
+    g = gb >= 0 ? gb : ga;
+    if (r >= 0 && g >= 0) {
+        unsigned char *t = k->touch + (size_t)k->robot_square[r] * (size_t)k->n_quads +
+                           (size_t)k->ground_quad[g];
+        int c = (int)*t + delta;
+        if (c >= 0) *t = (unsigned char)c;
+    }
+}
+
+/* Live kernels by id: the callbacks get an id, not a pointer, because a space reports
+ * separations when it is freed, which may be after its kernel (Python frees them in no
+ * set order); a kernel leaves the table before its memory goes (StepKernel.__del__). */
+#define VSR_SLOTS 4096
+static vsr_t *vsr_live[VSR_SLOTS];
+static uintptr_t vsr_live_id[VSR_SLOTS];
+static uintptr_t vsr_generation = 0;
+
+uintptr_t vsr_register(vsr_t *k)
+{
+    uintptr_t i;
+    for (i = 0; i < VSR_SLOTS; i++) {
+        if (vsr_live[i] == NULL) {
+            vsr_generation++;
+            vsr_live[i] = k;
+            vsr_live_id[i] = vsr_generation * VSR_SLOTS + i;
+            return vsr_live_id[i];
+        }
+    }
+    return 0; /* full: the caller counts contacts in Python instead */
+}
+
+void vsr_unregister(uintptr_t id)
+{
+    uintptr_t i = id % VSR_SLOTS;
+    if (id != 0 && vsr_live_id[i] == id) {
+        vsr_live[i] = NULL;
+        vsr_live_id[i] = 0;
+    }
+}
+
+static vsr_t *live_kernel(void *data)
+{
+    uintptr_t id = (uintptr_t)data, i = id % VSR_SLOTS;
+    return id != 0 && vsr_live_id[i] == id ? vsr_live[i] : NULL;
+}
+
+void vsr_on_begin(void *arb, void *space, void *data)
+{
+    vsr_t *k = live_kernel(data);
+    (void)space;
+    if (k != NULL) count_contact(k, arb, 1);
+}
+
+void vsr_on_separate(void *arb, void *space, void *data)
+{
+    vsr_t *k = live_kernel(data);
+    (void)space;
+    if (k != NULL) count_contact(k, arb, -1);
 }
