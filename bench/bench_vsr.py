@@ -9,9 +9,10 @@ rounds so that the machine's load hits them alike.
 The machine is shared, so the episode figure is a minimum over repeats (the run
 least disturbed by other processes), with the median alongside. The fallback is
 ~15x slower, so it is timed on the first 600 steps, beside the kernel on the same
-600 steps. The step is split into physics (one 1/60 s pymunk step, 10
-iterations), the CCD pass, sensing + springs, the rest of ``env.step`` and the
-controller, each timed in batches at a mid-episode state.
+600 steps. ``env.step`` is one call into the kernel (``vsr_step``: rest lengths,
+chipmunk's step, the CCD pass, sensing + springs) with a little Python around it; the
+split times each part alone (physics: one 1/60 s chipmunk step, 10 iterations) and
+the controller, in batches at a mid-episode state.
 """
 
 from __future__ import annotations
@@ -94,8 +95,10 @@ def run() -> list[Row]:
     action = ctrl.step(obs)
     rows = env.sensors._cs
     sensors = env.sensors
+    kern = env._kernel
     t_ctrl = _min_us(lambda: ctrl.step(obs), 100)
     t_step = _min_us(lambda: env.step(action), 30)
+    t_call = _min_us(lambda: kern.step(sensors, False), 30)
     t_phys = _min_us(env._advance, 30)
     t_ccd = _min_us(lambda: env._ccd.events(rows), 100)
     t_sense = _min_us(lambda: sensors.sense(predicted=True), 100)
@@ -117,11 +120,19 @@ def run() -> list[Row]:
         Row("vsr", f"first {SEGMENT} steps, fallback (no C), median of 3", slow_s, "s"),
         Row("vsr", "fallback / kernel (same steps, interleaved)", slow_s / fast, "x"),
         Row("vsr", "per step: env.step (kernel)", t_step, "us"),
+        Row("vsr", "per step: the one kernel call (vsr_step)", t_call, "us"),
         Row("vsr", "per step: physics (1 step, 10 iterations)", t_phys, "us"),
         Row("vsr", "per step: CCD pass, kernel", t_ccd, "us"),
         Row("vsr", "per step: sensing + springs, kernel", t_sense, "us"),
-        Row("vsr", "per step: other env work", t_step - t_phys - t_ccd - t_sense, "us"),
+        Row(
+            "vsr",
+            "per step: rest of vsr_step (reads, rest lengths)",
+            t_call - t_phys - t_ccd - t_sense,
+            "us",
+        ),
+        Row("vsr", "per step: Python around the call (env.step - vsr_step)", t_step - t_call, "us"),
         Row("vsr", "per step: CCD pass, fallback", t_ccd_py, "us"),
         Row("vsr", "per step: sensing + springs, fallback", t_sense_py, "us"),
         Row("vsr", "per step: NcHL controller", t_ctrl, "us"),
+        Row("vsr", "controller share of an episode step", t_ctrl / (t_ctrl + t_step), ""),
     ]

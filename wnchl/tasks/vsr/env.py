@@ -364,13 +364,7 @@ class VSREnv(gymnasium.Env):
         kern = self._kernel
         assert kern is not None
         kern.act_in[:] = a
-        s = self.sensors
-        count = s._count
-        if count >= len(s._nv):
-            s._lengths(2 * count)
-            kern.bind_lengths(s)
-        s._count = count + 1
-        s._xsum = kern.step(count, first)
+        self.sensors._xsum = kern.step(self.sensors, first)
         self.ccd_events += kern.k.n_events
         self.action = kern.act.copy()
         return kern.obs.copy()

@@ -3,6 +3,13 @@
 The kernel repeats the Python/numpy reference operation for operation (no fused
 multiply-add), so both give the same bits; ``tests/test_vsr_kernel.py`` checks it.
 Without a C compiler (or with ``WNCHL_VSR_KERNEL=0``) the reference runs instead.
+
+A control step is one call, ``vsr_step``: it calls chipmunk (cpSpaceStep, the body
+reads and writes, the lidar's segment queries) through function pointers taken from
+pymunk's library, so no Python runs between the physics and the observation; the
+ground contacts are counted by C collision callbacks. One call instead of ~10 cffi
+crossings and ~15 numpy calls per step (and no Python callbacks inside chipmunk's step)
+is what made the step cheaper: the C work was already small.
 """
 
 from __future__ import annotations
@@ -311,13 +318,15 @@ class StepKernel:
         self.k.nt_len = self.ffi.cast("int *", self.ffi.from_buffer(self._nt))
         self.k.nv_len = self.ffi.cast("int *", self.ffi.from_buffer(self._nv))
 
-    def step(self, count: int, first: bool) -> float:
-        """One control step on ``act_in`` (see vsr_step); returns Σ centre x."""
+    def step(self, sensors: Any, first: bool) -> float:
+        """One control step on ``act_in`` (see vsr_step), counted as one more reading of
+        ``sensors``; returns Σ centre x."""
+        count = sensors._count
+        if count >= len(self._nt):  # the window-length tables cover count
+            sensors._lengths(2 * count)
+            self.bind_lengths(sensors)
+        sensors._count = count + 1
         return self._step(self.k, count, first)
-
-    @property
-    def n_events(self) -> int:
-        return int(self.k.n_events)
 
     def predict(self, raw: Any) -> None:
         self.lib.vsr_predict(self.k, self.ffi.cast("double *", self._ffi_from(raw)))
@@ -327,10 +336,3 @@ class StepKernel:
         x = self.lib.vsr_sense(self.k, count, nt, nv)
         self.lib.vsr_springs(self.k)
         return float(x)
-
-    def springs(self) -> None:
-        self.lib.vsr_springs(self.k)
-
-    def rest(self, f: Any) -> None:
-        """Rest lengths for the clipped signals ``f`` into chipmunk's springs (and the env)."""
-        self.lib.vsr_rest(self.k, self.ffi.cast("double *", self._ffi_from(f)), self._rest_out)
