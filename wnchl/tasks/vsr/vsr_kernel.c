@@ -308,32 +308,58 @@ static tf_t solve_toi(const tf_t *t, double inv_m, double inv_i, const sep_t *s)
  * y + r, y - r (the swept-box test; static quads: computed once, ccd.quad_boxes).
  * touch[s * n_quads + q] != 0: square s touches quad q. Writes per event: square, t1 (6), new transform (6) = 13 values; returns the
  * number of events (at most max_events). */
+/* A corner square's rotation (cos, sin), centre and centre velocity (v_cog + w x arm). */
+static void square_motion(const double *row, const double *off, const double *g, double *cs,
+                          double *sn, double *cx, double *cy, double *sx, double *sy)
+{
+    double x = row[1], y = row[2], vx = row[3], vy = row[4], w = row[5], rx, ry;
+    *cs = cos(row[0]);
+    *sn = sin(row[0]);
+    *cx = x + (*cs * off[0] - *sn * off[1]);
+    *cy = y + (*sn * off[0] + *cs * off[1]);
+    rx = *cx - (x + (*cs * g[0] - *sn * g[1]));
+    ry = *cy - (y + (*sn * g[0] + *cs * g[1]));
+    *sx = vx - w * ry;
+    *sy = vy + w * rx;
+}
+
 int vsr_toi(const double *rows, int n_squares, const int *sq_row, const int *sq_body,
             const double *sq_off, const double *cog, double h, double sq_half, double sq_radius,
             double inv_m, double inv_i, int n_quads, const double *quads, const double *qbox,
             const unsigned char *touch, double *out, int max_events)
 {
-    double sv[8];
+    double sv[8], r_lo = INFINITY, r_hi = -INFINITY;
     const double zero[2] = {0.0, 0.0};
-    int s, q, n_out = 0;
+    int s, q, c, n_out = 0, n_cand = 0, finite = 1;
+    int cand[n_quads + 1];
     sv[0] = -sq_half; sv[1] = -sq_half; sv[2] = sq_half; sv[3] = -sq_half;
     sv[4] = sq_half; sv[5] = sq_half; sv[6] = -sq_half; sv[7] = sq_half;
+    /* The robot's swept x-range: a quad whose box lies outside it fails every square's own
+     * x test below, so dropping it first changes nothing (unless a value is NaN). */
+    for (s = 0; s < n_squares; s++) {
+        double cs, sn, cx, cy, sx, sy, x1, lo, hi;
+        square_motion(rows + 6 * sq_row[s], sq_off + 2 * s, cog + 2 * sq_body[s], &cs, &sn,
+                      &cx, &cy, &sx, &sy);
+        x1 = cx + h * sx;
+        lo = (cx < x1 ? cx : x1) - sq_radius;
+        hi = (cx > x1 ? cx : x1) + sq_radius;
+        if (lo != lo || hi != hi) finite = 0;
+        r_lo = lo < r_lo ? lo : r_lo;
+        r_hi = hi > r_hi ? hi : r_hi;
+    }
+    for (q = 0; q < n_quads; q++) {
+        const double *box = qbox + 4 * q;
+        if (finite && (r_lo > box[0] || r_hi < box[1])) continue;
+        cand[n_cand++] = q;
+    }
     for (s = 0; s < n_squares; s++) {
         const double *row = rows + 6 * sq_row[s];
-        int body = sq_body[s];
-        double a = row[0], x = row[1], y = row[2], vx = row[3], vy = row[4], w = row[5];
-        double ox = sq_off[2 * s], oy = sq_off[2 * s + 1];
-        double cs = cos(a), sn = sin(a);
-        double cx = x + (cs * ox - sn * oy);
-        double cy = y + (sn * ox + cs * oy);
-        double gx = cog[2 * body], gy = cog[2 * body + 1];
-        double rx = cx - (x + (cs * gx - sn * gy));
-        double ry = cy - (y + (sn * gx + cs * gy));
-        double sx = vx - w * ry, sy = vy + w * rx;
-        double a1 = a + h * w, c1, s1, lo_x, hi_x, lo_y, hi_y, t2 = 1.0;
+        double w = row[5], cs, sn, cx, cy, sx, sy;
+        double a1 = row[0] + h * w, c1, s1, lo_x, hi_x, lo_y, hi_y, t2 = 1.0;
         tf_t t0, t1;
         sep_t best_sep = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
         int found = 0;
+        square_motion(row, sq_off + 2 * s, cog + 2 * sq_body[s], &cs, &sn, &cx, &cy, &sx, &sy);
         t0.m00 = cs; t0.m01 = -sn; t0.m10 = sn; t0.m11 = cs; t0.x = cx; t0.y = cy;
         c1 = cos(a1);
         s1 = sin(a1);
@@ -344,11 +370,14 @@ int vsr_toi(const double *rows, int n_squares, const int *sq_row, const int *sq_
         hi_x = (t0.x > t1.x ? t0.x : t1.x) + sq_radius;
         lo_y = (t0.y < t1.y ? t0.y : t1.y) - sq_radius;
         hi_y = (t0.y > t1.y ? t0.y : t1.y) + sq_radius;
-        for (q = 0; q < n_quads; q++) {
-            const double *qd = quads + 13 * q, *box = qbox + 4 * q;
+        for (c = 0; c < n_cand; c++) {
+            const double *qd, *box;
             tf_t tq;
             double t;
             sep_t sep;
+            q = cand[c];
+            qd = quads + 13 * q;
+            box = qbox + 4 * q;
             /* box: the quad's centre (world) +- its radius, computed once (ccd.py) */
             if (lo_x > box[0] || hi_x < box[1] || lo_y > box[2] || hi_y < box[3]) continue;
             if (touch[(size_t)s * (size_t)n_quads + (size_t)q]) continue;
