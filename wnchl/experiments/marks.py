@@ -196,7 +196,8 @@ def advance(
 
 
 def _eta(rec: dict[str, Any], budget: int) -> str:
-    """The ", ~N min left" of a progress line: the run's own pace so far (training wall time per evaluation)."""
+    """The ", ~N min left" of a progress line: the run's own pace so far (training wall
+    time per evaluation)."""
     left = budget - rec["evaluations"]
     if left <= 0 or rec["evaluations"] <= 0:
         return ""
