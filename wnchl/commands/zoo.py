@@ -93,6 +93,8 @@ def _fresh_score(source: Path, episodes: int, workers: int) -> tuple[float, floa
     from wnchl.experiments.marks import fresh_seeds
 
     policy = wnchl.load_policy(source)
+    if policy.task is None:
+        raise WnchlError(f"{source}: the policy names no task to score it on")
     task = wnchl.make_task(policy.task, **dict(policy.meta.get("task_kwargs") or {}))
     s = evaluate_policy(policy, task, fresh_seeds(episodes), workers=min(workers, episodes))
     return float(s.mean()), float(s.std()), episodes
