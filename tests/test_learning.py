@@ -123,6 +123,32 @@ def test_a_stage_needs_its_previous_stage_and_refuses_foreign_runs(tmp_path: Pat
 
 
 @pytest.mark.slow
+def test_stage_progress_counts_evaluations_and_starts_from_what_is_on_disk(
+    tmp_path: Path, capsys
+) -> None:
+    import re
+
+    out = tmp_path / "study"
+    # one seed first: its 16 evaluations are on disk when the 2-seed stage starts
+    assert (
+        main([*ARGS, "--stage", "screen", "--arms", "es1", "--runs", "1", "--out", str(out)]) == 0
+    )
+    specs = learning.stage_specs(
+        "screen", learning.BUDGETS["tiny"], out, [learning.parse_arm("es1")]
+    )
+    assert [s.seed for s in specs] == [0, 1]
+    assert learning.evaluations_done(specs, out) == 16  # seed 0 at its budget, seed 1 absent
+    capsys.readouterr()
+    cmd = [*ARGS, "--stage", "screen", "--arms", "es1", "--progress", "lines", "--out", str(out)]
+    assert main(cmd) == 0
+    err = capsys.readouterr().err
+    counts = [int(m) for m in re.findall(r"learning screen: (\d+)/32 eval", err)]
+    # the display starts at 16 (seed 0 reused), rises with seed 1's generations, ends at 32
+    assert counts and counts == sorted(counts) and counts[0] > 16 and counts[-1] == 32
+    assert "(100 %)" in err.splitlines()[-1]
+    assert learning.evaluations_done(specs, out) == 32
+
+
 def test_a_killed_stage_resumes_exactly(tmp_path: Path) -> None:
     cmd = [sys.executable, "-m", "wnchl.cli", *ARGS, "--stage", "screen", "--arms", "pgpe,es1"]
     full = tmp_path / "full"

@@ -16,8 +16,10 @@ Its reports land in ``OUT/<stage>.md``; see :mod:`wnchl.experiments.learning`.
 
 ``--progress`` (default auto): on a terminal, one bar over the generations of the
 experiment's training runs (a reused run counts as done); off a terminal, each run's
-per-generation lines. ``learning`` prints one ``[i/N]`` line per run and mark instead
-(no bar yet, whatever ``--progress`` says).
+per-generation lines. ``learning`` prints one ``[i/N]`` line per run and mark, and
+``--progress`` adds a display over the stage's evaluations (evaluations already on
+disk count as done): a bar under those lines on a terminal (auto, bar), a line at
+every tenth with the ETA (lines), or nothing (off, and auto off a terminal).
 """
 
 from __future__ import annotations
@@ -112,7 +114,9 @@ def _run_learning(args: argparse.Namespace) -> int:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise WnchlError(f"--out {args.out}: {exc.strerror}") from None
-    ex = learning.Execution(workers=args.workers, backend=args.backend, address=args.address)
+    ex = learning.Execution(
+        workers=args.workers, backend=args.backend, address=args.address, progress=args.progress
+    )
     budget = learning.BUDGETS[name]
     if args.runs is not None:  # seeds per arm of this stage
         if args.runs < 1:

@@ -38,6 +38,8 @@ import numpy as np
 
 from wnchl.errors import WnchlError
 from wnchl.experiments.marks import HeldOut, advance, read_scores
+from wnchl.progress import Progress
+from wnchl.rundir import LOG, parse_log
 
 STAGES = ("screen", "confirm", "transfer")
 
@@ -228,14 +230,24 @@ class Execution:
     workers: int = 1
     backend: str = "process"
     address: str | None = None
+    progress: str = "off"  # a bar over the stage's evaluations (see `wnchl.progress`)
 
     def say(self, msg: str) -> None:
         print(msg, flush=True)
 
 
-def run_all(specs: Sequence[RunSpec], out: Path, budget: StudyBudget, ex: Execution) -> None:
-    """Advance every run to its budget, one after another (each spread over the workers)."""
+def run_all(
+    specs: Sequence[RunSpec],
+    out: Path,
+    budget: StudyBudget,
+    ex: Execution,
+    progress: Progress | None = None,
+) -> None:
+    """Advance every run to its budget, one after another (each spread over the workers).
+    ``progress`` counts the stage's evaluations (each run up to its budget)."""
     total = len(specs)
+    say = progress.write if progress is not None else ex.say
+    offset = 0  # evaluations of the runs before this one, at their budgets
     for i, spec in enumerate(specs, 1):
         label = f"[{i}/{total}] {spec.task} {spec.net} {spec.arm.name} seed{spec.seed}: "
         run_dir = spec.run_dir(out)
@@ -243,19 +255,41 @@ def run_all(specs: Sequence[RunSpec], out: Path, budget: StudyBudget, ex: Execut
         marks = marks_for(spec.max_evals, budget)
         if all(m in done for m in marks):
             last = done[marks[-1]]
-            ex.say(f"{label}done ({last['evaluations']} evaluations, test {last['mean']:.1f})")
-            continue
-        advance(
-            run_dir,
-            spec.values(budget),
-            marks,
-            test=budget.test,
-            workers=ex.workers,
-            backend=ex.backend,
-            address=ex.address,
-            say=ex.say,
-            label=label,
-        )
+            say(f"{label}done ({last['evaluations']} evaluations, test {last['mean']:.1f})")
+        else:
+
+            def seen(rec: dict[str, Any], base: int = offset, cap: int = spec.max_evals) -> None:
+                if progress is not None:
+                    progress.set(base + min(int(rec["evaluations"]), cap))
+
+            advance(
+                run_dir,
+                spec.values(budget),
+                marks,
+                test=budget.test,
+                workers=ex.workers,
+                backend=ex.backend,
+                address=ex.address,
+                say=say,
+                label=label,
+                callback=seen,
+            )
+        offset += spec.max_evals
+        if progress is not None:
+            progress.set(offset)
+
+
+def evaluations_done(specs: Sequence[RunSpec], out: Path) -> int:
+    """Evaluations the stage's runs hold now, each counted up to its budget (from the
+    last record of its log; a run not started counts 0)."""
+    n = 0
+    for s in specs:
+        log = s.run_dir(out) / LOG
+        if log.exists():
+            records = parse_log(log)[0]
+            if records:
+                n += min(int(records[-1].get("evaluations", 0)), s.max_evals)
+    return n
 
 
 # --- stages ----------------------------------------------------------------------------
@@ -483,5 +517,11 @@ def run(
     names = sorted({s.arm.name for s in specs})
     total = sum(s.max_evals for s in specs)
     ex.say(f"{stage}: {len(specs)} runs ({', '.join(names)}), {total} evaluations in all")
-    run_all(specs, out, budget, ex)
+    # The stage's evaluations as --progress says (auto: a bar on a terminal); the per-run
+    # mark lines print above the bar and are the log when no terminal is attached.
+    done = evaluations_done(specs, out)
+    with Progress(
+        total, desc=f"learning {stage}", unit="eval", mode=ex.progress, initial=done
+    ) as bar:
+        run_all(specs, out, budget, ex, bar)
     return write_report(stage, specs, out, budget, time.perf_counter() - t0)

@@ -122,9 +122,11 @@ def advance(
     address: str | None = None,
     say: Callable[[str], None] = print,
     label: str = "",
+    callback: Callable[[dict[str, Any]], None] | None = None,
 ) -> dict[int, dict[str, Any]]:
     """Train ``values`` (a `wnchl train` config without limits) in ``run_dir`` through
-    every mark (evaluations, increasing) and score it at each; returns the records."""
+    every mark (evaluations, increasing) and score it at each; returns the records.
+    ``callback`` gets each generation's log record (as `wnchl.train.train`'s does)."""
     import wnchl
 
     run_dir = Path(run_dir)
@@ -140,9 +142,14 @@ def advance(
         )
         if (run_dir / CHECKPOINT).exists():
             overrides = {k: v for k, v in execution.items() if k != "out"}
-            res = resume(run_dir, overrides={**overrides, "max_evals": int(mark)}, progress="off")
+            res = resume(
+                run_dir,
+                overrides={**overrides, "max_evals": int(mark)},
+                progress="off",
+                callback=callback,
+            )
         else:
-            res = train(cfg, progress="off")
+            res = train(cfg, progress="off", callback=callback)
         if res.interrupted:  # Ctrl-C: the checkpoint is written; stop the whole stage
             raise KeyboardInterrupt
         ck = read_checkpoint(run_dir)
