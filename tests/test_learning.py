@@ -149,6 +149,34 @@ def test_stage_progress_counts_evaluations_and_starts_from_what_is_on_disk(
     assert learning.evaluations_done(specs, out) == 32
 
 
+def test_a_stage_run_in_pieces_keeps_one_report_of_all_its_runs(tmp_path: Path) -> None:
+    out = tmp_path / "study"
+    piece = [*ARGS, "--stage", "screen", "--runs", "1", "--out", str(out)]
+    assert main([*piece, "--arms", "es1"]) == 0
+    assert main([*piece, "--arms", "pgpe"]) == 0  # rewrites screen.* with both arms
+
+    def arms() -> set[str]:
+        return {r["arm"] for r in json.loads((out / "screen.json").read_text())["rows"]}
+
+    assert arms() == {"es1", "pgpe"}
+    md = (out / "screen.md").read_text()
+    assert "`es1`" in md and "`pgpe`" in md and "Runs at their budget: 2 of 2" in md
+    # a report written before the JSON listed its runs: they come from its groups
+    data = json.loads((out / "screen.json").read_text())
+    del data["specs"]
+    (out / "screen.json").write_text(json.dumps(data))
+    assert main([*piece, "--arms", "es1", "--report-only"]) == 0
+    assert arms() == {"es1", "pgpe"}
+    # a run directory deleted since drops out; another budget's report is not merged
+    import shutil
+
+    shutil.rmtree(out / "runs/ant-medium/nchl/pgpe/seed0")
+    assert main([*piece, "--arms", "es1", "--report-only"]) == 0
+    assert arms() == {"es1"}
+    specs = learning.reported_specs("screen", out, learning.BUDGETS["small"])
+    assert specs == []
+
+
 def test_a_killed_stage_resumes_exactly(tmp_path: Path) -> None:
     cmd = [sys.executable, "-m", "wnchl.cli", *ARGS, "--stage", "screen", "--arms", "pgpe,es1"]
     full = tmp_path / "full"

@@ -435,6 +435,45 @@ def _progress_line(specs: Sequence[RunSpec], out: Path, elapsed: float | None) -
     return line + f" Stage wall time (this invocation): {elapsed:.0f} s."
 
 
+def _stage_evals(stage: str, task: str, budget: StudyBudget) -> int:
+    """A run's budget in ``stage`` on ``task``."""
+    if stage == "screen":
+        return budget.screen_evals
+    if stage == "confirm":
+        return budget.confirm_evals
+    return budget.vsr_transfer_evals if task.startswith("vsr") else budget.transfer_evals
+
+
+def reported_specs(stage: str, out: Path, budget: StudyBudget) -> list[RunSpec]:
+    """The runs the stage's last report (``OUT/<stage>.json``, same budget) covered and
+    whose directories still exist. A report written before the JSON listed its runs
+    ("specs") gives them from its groups."""
+    path = Path(out) / f"{stage}.json"
+    if not path.exists():
+        return []
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return []  # a damaged report is rewritten from this invocation's runs
+    if not isinstance(data, dict) or data.get("budget") != budget.name:
+        return []
+    specs = []
+    if "specs" in data:
+        for d in data["specs"]:
+            arm = parse_arm(d["arm"])
+            specs.append(RunSpec(d["task"], d["model"], d["mw"], arm, d["seed"], d["max_evals"]))
+    else:
+        for g in data.get("groups", {}).values():
+            m = re.fullmatch(r"([a-z]+?)(\d*)", str(g["model"]))
+            if m is None:
+                continue
+            model, mw = m.group(1), int(m.group(2)) if m.group(2) else None
+            evals = _stage_evals(stage, g["task"], budget)
+            for seed in g["seeds"]:
+                specs.append(RunSpec(g["task"], model, mw, parse_arm(g["arm"]), int(seed), evals))
+    return [s for s in specs if s.run_dir(out).exists()]
+
+
 def write_report(
     stage: str,
     specs: Sequence[RunSpec],
@@ -442,6 +481,12 @@ def write_report(
     budget: StudyBudget,
     elapsed: float | None,
 ) -> Path:
+    """Write ``OUT/<stage>.md`` / ``.json`` / ``.png`` over ``specs`` and the runs the
+    stage's previous report covered: a stage run in pieces (``--arms``, ``--tasks``,
+    ``--runs``) keeps one report of all its runs."""
+    merged = {s.run_dir(out): s for s in reported_specs(stage, out, budget)}
+    merged.update({s.run_dir(out): s for s in specs})
+    specs = list(merged.values())
     groups = collect(specs, out)
     marks = budget.report_marks
     rows = summarise(groups, marks)
@@ -478,7 +523,26 @@ def write_report(
     path = Path(out) / f"{stage}.md"
     path.write_text("\n".join(text))
     (Path(out) / f"{stage}.json").write_text(
-        json.dumps({"budget": budget.name, "rows": rows, "groups": groups}, indent=1) + "\n"
+        json.dumps(
+            {
+                "budget": budget.name,
+                "rows": rows,
+                "groups": groups,
+                "specs": [
+                    dict(
+                        task=s.task,
+                        model=s.model,
+                        mw=s.mw,
+                        arm=s.arm.name,
+                        seed=s.seed,
+                        max_evals=s.max_evals,
+                    )
+                    for s in specs
+                ],
+            },
+            indent=1,
+        )
+        + "\n"
     )
     try:
         from wnchl.experiments.plots import score_curves
