@@ -44,7 +44,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     budgets = tuple(dict.fromkeys([*BUDGETS, *STUDY_BUDGETS]))
     p = sub.add_parser(
         "experiment",
-        help="reproduce the paper's experiments (RQ1-RQ3, memory)",
+        help="reproduce the paper's experiments (RQ1-RQ3, memory), run the learning study",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )

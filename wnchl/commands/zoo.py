@@ -26,7 +26,7 @@ from wnchl.outputs import check_output_file
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "zoo",
-        help="list the shipped policies (zoo:NAME)",
+        help="list the shipped policies (zoo:NAME), or add one",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -64,10 +64,9 @@ def _add(args: argparse.Namespace) -> int:
     rec = rec or scores[max(scores)]
     mean, std, episodes = rec["mean"], rec["std"], rec["episodes"]
     fresh = limits.integer("--fresh", args.fresh, lo=0)
+    workers = limits.check_workers(args.workers, "--workers")  # the same cap as everywhere
     if fresh and not str(cfg.get("task", "")).startswith("vsr"):
-        mean, std, episodes = _fresh_score(
-            source, fresh, limits.integer("--workers", args.workers, lo=1)
-        )
+        mean, std, episodes = _fresh_score(source, fresh, workers)
         print(
             f"zoo add: picked at {rec['evaluations']} evaluations with {rec['mean']:.1f} "
             f"± {rec['std']:.1f} on the held-out episodes; {mean:.1f} ± {std:.1f} on "

@@ -3,7 +3,8 @@
 Stages (each resumable: a killed stage continues exactly where it stopped):
 
 ``screen``    ant-medium NcHL: every arm of :data:`SCREEN_ARMS` (the paper's ES1 and
-              ES2, ES2 at pop 100, each new strategy, and raw vs tanh inputs) to the
+              ES2, ES1 re-evaluating its elite, ES2 at pop 100, each new strategy,
+              and raw vs tanh inputs) to the
               screen budget (10 000 evaluations) x 2 seeds.
 ``confirm``   the two best screen arms (by the mean test score at the screen budget;
               or ``--arms``) to 25 000 evaluations x 3 seeds. Seeds 0 and 1 continue
@@ -60,7 +61,16 @@ ARMS: dict[str, dict[str, Any]] = {
     "openai-es-raw": dict(es="openai-es", pop=100, input_activation="identity"),
     "sep-cmaes": dict(es="sep-cmaes", sigma=0.1, init_std=1.0),
 }
-SCREEN_ARMS = ("es1", "es2-500", "es2-100", "pgpe", "openai-es", "sep-cmaes", "pgpe-raw")
+SCREEN_ARMS = (
+    "es1",
+    "es1-reeval",  # the "re-evaluation of the elite where it helps"
+    "es2-500",
+    "es2-100",
+    "pgpe",
+    "openai-es",
+    "sep-cmaes",
+    "pgpe-raw",
+)
 # The screen and confirm task; transfer targets: (task, model, mw).
 STUDY_TASK = ("ant-medium", "nchl", None)
 # The paper's test scores (ES2, 500 x 500 = 250 000 evaluations), drawn on the curves.
