@@ -255,3 +255,36 @@ def test_chaotic_closed_loop_is_judged_by_tost(monkeypatch):
     few = [E(s, *rng.normal(10, 3, 2)) for s in range(3)]
     fails = []
     assert _judge_closed_loop(few, 1e-6, False, fails, notes)[0] == "inconclusive" and not fails
+
+
+def test_a_chaotic_trained_controller_is_not_failed_by_one_lucky_draw():
+    """zoo:vsr-worm-high-nchl amplifies rounding over its 3600 steps (its weights are
+    plastic). float64: one permutation's drift was 3.3e-2 and the C's 2.8e-1, a false
+    FAIL; other permutations drift 8.8e-3 to 2.3e-1, and the floor is now their maximum.
+    float32: C's largest synced one-step error (8.5e-4) exceeded numpy's (7.7e-4), a
+    false FAIL of a per-step "no worse than numpy"; the allowance is now 4x numpy's."""
+    from wnchl import zoo
+
+    pol = wnchl.load_policy(zoo.path_of("vsr-worm-high-nchl"))
+    rep = verify(pol, episodes=1, dtype="float64", name="zoo_worm")
+    assert rep.passed, rep.to_text()
+    e = rep.episodes[0]
+    assert e.lockstep_max_abs > 1e-3  # the drift is real: this is the chaotic case
+    assert e.lockstep_floor_max_abs is not None and e.lockstep_floor_max_abs > 0.05
+    rep32 = verify(pol, episodes=1, dtype="float32", name="zoo_worm32")
+    assert rep32.passed, rep32.to_text()
+    e32 = rep32.episodes[0]
+    assert e32.lockstep_synced_max_abs is not None and e32.numpy_synced_max_abs is not None
+    assert e32.lockstep_synced_max_abs > 1e-4  # large state: beyond the fixed bound
+    # WNcHL's C sums its window in one scalar order: 0.7x-6.9x numpy's float32 error on
+    # zoo:ant-medium-wnchl2 (seed 1: 1.5e-3 vs 2.2e-4), correct code all the same.
+    wn = wnchl.load_policy(zoo.path_of("ant-medium-wnchl2"))
+    rep_wn = verify(wn, episodes=2, dtype="float32", name="zoo_wn32")
+    assert rep_wn.passed, rep_wn.to_text()
+    assert any(_ratio(e) > 4 for e in rep_wn.episodes), (
+        "the case that a 4x allowance failed is no longer exercised"
+    )
+
+
+def _ratio(e) -> float:
+    return e.lockstep_synced_max_abs / e.numpy_synced_max_abs

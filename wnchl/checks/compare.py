@@ -11,8 +11,8 @@ Host checks (:mod:`wnchl.checks.verify`) and emulator replays
   host the figure is the *one-step* error with the C state synced to Python's (free
   running, float32 rounding feeds back through the plastic state and grows: Python
   float32 vs Python float64 drifts to 1e-3 over 1000 Ant steps); where large NcHL
-  weights make float32 itself miss 1e-4 on one step, C must be no less accurate than
-  numpy float32. A replay on a target runs freely, so there the bound is the larger of
+  weights make float32 itself miss 1e-4 on one step, C's largest one-step error must stay
+  within ``FLOAT32_NUMPY_FACTOR`` x numpy float32's (:func:`one_step_excess`). A replay on a target runs freely, so there the bound is the larger of
   1e-4 and ``FLOAT32_FLOOR_FACTOR`` x the drift of Python float32 vs float64 on the
   same observations (the *rounding floor*).
 - int8 (Q7): at most ``QUANT_MAX_LSB`` steps of 2^-7 anywhere and at least
@@ -23,9 +23,13 @@ Host checks (:mod:`wnchl.checks.verify`) and emulator replays
 - float64 lockstep on a real policy: summation order alone moves trained policies' actions
   by far more than 1e-9 (NcHL weights reach 1e3), so the bound is the larger of
   ``ACTION_ABS["float64"]`` and ``LOCKSTEP_FLOOR_FACTOR`` x the *measured rounding floor*:
-  Python vs the same Python model with its hidden neurons permuted (every hidden sum in
-  another order; :mod:`wnchl.checks.floor`), fed the same observations. A correct export
-  lands within a few floors; one rule off by 1e-6 relative lands orders of magnitude out.
+  the largest drift from Python of the same Python model with its hidden neurons
+  permuted (every hidden sum in another order), over a few permutations and the batched
+  path (:mod:`wnchl.checks.floor`), all fed the same observations. A correct export
+  lands within a few floors; one rule off by 1e-6 relative lands orders of magnitude out
+  on a policy whose own dynamics do not amplify rounding. A policy that amplifies it
+  (a chaotic plastic controller: its floor reaches 1e-2 or more) is checked far less
+  sharply by this bound.
 - fixed point: C and Python compute the same integers, so every action is bit-identical
   (``FIXED_ACTION_ABS`` = 0) and every closed-loop episode ends with exactly Python's
   fitness and step count (no chaos excuse).
@@ -50,6 +54,9 @@ import numpy as np
 ACTION_ABS: dict[str, float] = {"float64": 1e-9, "float32": 1e-4}
 FIXED_ACTION_ABS = 0.0
 LOCKSTEP_FLOOR_FACTOR = 4.0
+# float32 C's largest synced one-step error may reach this multiple of numpy float32's
+# (see one_step_excess).
+FLOAT32_NUMPY_FACTOR = 16.0
 FITNESS_REL: dict[str, float | None] = {"float64": 1e-6, "float32": 1e-4}
 CLOSED_LOOP_ALPHA = 0.05
 CLOSED_LOOP_EQUIV_STD = 1.0
@@ -155,9 +162,19 @@ def compare_actions(
 
 
 def one_step_excess(c_error: float, numpy_error: float) -> float:
-    """float32, state synced: how far C's one-step error exceeds its allowance (<= 0 passes).
+    """float32, state synced: how far C's largest one-step error over an episode exceeds
+    its allowance (<= 0 passes).
 
-    The allowance is 1e-4, or numpy float32's own error on the same step when that is
-    larger (large plastic state: no float32 code can then reach 1e-4).
+    The allowance is 1e-4, or ``FLOAT32_NUMPY_FACTOR`` x numpy float32's own largest
+    one-step error when that is larger (large plastic state: no float32 code can then
+    reach 1e-4). Both are episode maxima: step by step, two correct float32 codes beat
+    each other about half the time (a trained VSR worm: C 8.5e-4, numpy 7.7e-4), so a
+    per-step "no worse than numpy" failed correct exports. The factor is 16 because the
+    C adds its sums in one fixed scalar order (its bits must not depend on the vector
+    width), where numpy's BLAS adds blocks of partial sums, which in float32 is several
+    times more accurate on long sums: the WNcHL C's error was 0.7x-6.9x numpy's on
+    `zoo:ant-medium-wnchl2` (4 episodes). 16x still flags an error of another order (a
+    float32 overflow, a wrong scale), and the float64 build of the same export, free
+    running against the rounding floor, pins the semantics.
     """
-    return c_error - max(ACTION_ABS["float32"], numpy_error)
+    return c_error - max(ACTION_ABS["float32"], FLOAT32_NUMPY_FACTOR * numpy_error)

@@ -8,6 +8,14 @@ with its *hidden neurons permuted*, which computes the same function with every 
 a hidden layer in another order (:func:`reordered`). The export passes when it stays
 within a factor of that floor (``LOCKSTEP_FLOOR_FACTOR`` in :mod:`wnchl.checks.compare`).
 
+The floor is the largest drift of several such reorderings (:data:`FLOOR_SAMPLES`
+permutations and the batched code path), not of one. A trained plastic controller can
+be chaotic on its own: over a 3600-step VSR episode its weights amplify a rounding
+difference until the actions differ by 0.01-0.3. How far one reordering drifts is then
+a draw from a wide distribution (five permutations of `zoo:vsr-worm-high-nchl` drifted
+8.8e-3 to 2.3e-1, its float64 C 2.8e-1, the C's first 1e-12 difference coming later
+than any permutation's), and a floor of one draw failed correct exports.
+
 Policies whose W⁰ is drawn from a seed (``w0="uniform"``) cannot be permuted without
 changing that draw; their floor comes from the population-batched code path instead
 (other numpy calls, other orders), which for HL is the same code (floor 0: the fixed
@@ -87,11 +95,20 @@ class _BatchOfOne:
         return np.asarray(self.ctrl.step(np.asarray(obs)[None]))[0]
 
 
-def floor_controller(policy: Policy, dtype: object) -> Controller:
-    """A Python controller of ``policy`` whose sums run in another order."""
+# Permutation seeds of the floor's reorderings (the batched path is one more sample).
+FLOOR_SAMPLES = (12345, 1, 2)
+
+
+def floor_controllers(policy: Policy, dtype: object) -> list[Controller]:
+    """Python controllers of ``policy`` whose sums run in other orders: the hidden
+    neurons permuted (:data:`FLOOR_SAMPLES`, when W⁰ allows it) and the batched path."""
     import wnchl
 
-    other = reordered(policy)
-    if other is not None:
-        return other.controller(dtype)
-    return _BatchOfOne(wnchl.batch_controller([policy], dtype))
+    out: list[Controller] = []
+    for seed in FLOOR_SAMPLES:
+        other = reordered(policy, seed=seed)
+        if other is None:
+            break
+        out.append(other.controller(dtype))
+    out.append(_BatchOfOne(wnchl.batch_controller([policy], dtype)))
+    return out

@@ -35,13 +35,14 @@ from wnchl.checks.compare import (
     CLOSED_LOOP_MIN_EPISODES,
     FITNESS_REL,
     FIXED_ACTION_ABS,
+    FLOAT32_NUMPY_FACTOR,
     LOCKSTEP_FLOOR_FACTOR,
     OBS_MATCH_ABS,
     max_abs_diff,
     one_step_excess,
     rel_diff,
 )
-from wnchl.checks.floor import floor_controller
+from wnchl.checks.floor import floor_controllers
 from wnchl.codegen.generate import generate
 from wnchl.errors import WnchlError
 from wnchl.export import MemoryReport, memory_report, to_cmodel
@@ -90,18 +91,20 @@ class EpisodeCheck:
     float32 only: before every step the C state is set to Python's, then
     lockstep_synced_max_abs = C float32 vs C float64 on that state (C's own one-step
     rounding error) and numpy_synced_max_abs = Python float32 vs the same float64
-    step (numpy's). A step passes when C's error is <= 1e-4, or no larger than
-    numpy's own (large plastic weights make |z| large, and float32 rounding of z
+    step (numpy's). The episode passes when C's largest error is <= 1e-4, or within
+    16x numpy's largest (large plastic weights make |z| large, and float32 rounding of z
     grows with it: no float32 code can then reach 1e-4). float32_floor_max_abs:
     Python float32 vs Python float64, free running: the drift float32 itself causes.
-    float32_excess: max over steps of C's error minus its allowance (<= 0 passes).
+    float32_excess: C's largest one-step error minus its allowance (<= 0 passes; see
+    :func:`wnchl.checks.compare.one_step_excess`).
     float64_lockstep_max_abs (float32 only): the same export in float64 vs Python
     float64, free running, gated at 1e-9: the float32 check alone compares C with C,
     so this pins the semantics.
     closed_loop_matched_steps: closed-loop steps whose observation equals Python's
     closed-loop observation to 1e-6 (a chaotic simulator diverges after some steps).
-    lockstep_floor_max_abs: Python float64 vs the same model with its hidden neurons
-    permuted, fed the same observations: the rounding floor the float64 bound scales.
+    lockstep_floor_max_abs: the largest drift from Python float64 of the same model with
+    its hidden neurons permuted (several permutations) or batched, fed the same
+    observations: the rounding floor the float64 bound scales.
     chaotic: the fitnesses differed and a Python run whose actions were perturbed by
     the lockstep deviation also differed from Python by more than the tolerance:
     the simulator amplifies rounding, so the closed-loop fitness cannot be judged.
@@ -224,20 +227,19 @@ class _Lockstep:
         c_exact: CController | None = None,
         ref: Controller | None = None,
         c_ref: CController | None = None,
-        alt: Controller | None = None,
+        alts: list[Controller] | None = None,
     ) -> None:
         self.py, self.c, self.c_sync, self.c_exact, self.ref = py, c, c_sync, c_exact, ref
         self.c_ref = c_ref  # float64 C, free running beside ref: the semantics check
-        self.alt = alt  # float64 Python, sums in another order: the rounding floor
+        self.alts = alts or []  # float64 Python, sums in other orders: the rounding floor
         self.n_in, self.n_out = py.n_in, py.n_out
 
     def reset(self) -> None:
-        for ctrl in (self.py, self.c, self.c_sync, self.c_exact, self.ref, self.c_ref, self.alt):
+        for ctrl in (self.py, self.c, self.c_sync, self.c_exact, self.ref, self.c_ref, *self.alts):
             if ctrl is not None:
                 ctrl.reset()
         self.max_abs = self.sync_abs = self.numpy_abs = self.floor_abs = self.ref_abs = 0.0
         self.alt_abs = 0.0
-        self.excess = -np.inf  # max over steps of C's error minus its allowance
         self.synced = False
         self.nonfinite = self.nonfinite_py = self.unequal = 0
 
@@ -262,15 +264,14 @@ class _Lockstep:
             e_np = max_abs_diff(a_py, exact)
             self.sync_abs = max(self.sync_abs, e_c)
             self.numpy_abs = max(self.numpy_abs, e_np)
-            self.excess = max(self.excess, one_step_excess(e_c, e_np))
         a_ref = a_py
         if self.ref is not None:
             a_ref = self.ref.step(obs)
             self.floor_abs = max(self.floor_abs, max_abs_diff(a_py, a_ref))
             if self.c_ref is not None:
                 self.ref_abs = max(self.ref_abs, max_abs_diff(a_ref, self.c_ref.step(obs)))
-        if self.alt is not None:  # float64, beside Python float64 (py, or ref for float32)
-            self.alt_abs = max(self.alt_abs, max_abs_diff(a_ref, self.alt.step(obs)))
+        for alt in self.alts:  # float64, beside Python float64 (py, or ref for float32)
+            self.alt_abs = max(self.alt_abs, max_abs_diff(a_ref, alt.step(obs)))
         return np.asarray(a_py, dtype=np.float64)
 
 
@@ -371,7 +372,7 @@ def verify(
                 c_exact=exact.controller() if exact is not None else None,
                 ref=policy.controller(dtype=np.float64) if is32 else None,
                 c_ref=exact.controller() if exact is not None else None,
-                alt=None if fixed else floor_controller(policy, np.float64),
+                alts=None if fixed else floor_controllers(policy, np.float64),
             )
             r_py = run_episode(
                 Ticking(lock, progress),
@@ -420,7 +421,9 @@ def verify(
                     lockstep_synced_max_abs=lock.sync_abs if lock.synced else None,
                     numpy_synced_max_abs=lock.numpy_abs if lock.synced else None,
                     float32_floor_max_abs=lock.floor_abs if is32 else None,
-                    float32_excess=float(lock.excess) if lock.synced else None,
+                    float32_excess=(
+                        one_step_excess(lock.sync_abs, lock.numpy_abs) if lock.synced else None
+                    ),
                     float64_lockstep_max_abs=lock.ref_abs if is32 else None,
                     closed_loop_matched_steps=matched,
                     chaotic=chaotic,
@@ -503,12 +506,14 @@ def _judge_float32_lockstep(
     if not _given(worst.float32_excess) <= 0:
         failures.append(
             f"lockstep one-step error {worst.lockstep_synced_max_abs:.3e} > {tol_lock:g} "
-            f"and > numpy's own float32 error {worst.numpy_synced_max_abs:.3e}"
+            f"and > {FLOAT32_NUMPY_FACTOR:g} x numpy's own float32 error "
+            f"{worst.numpy_synced_max_abs:.3e}"
         )
     elif gated > tol_lock:
         notes.append(
-            f"one-step error {gated:.2e} > {tol_lock:g} but within numpy float32's "
-            f"own ({max(_given(c.numpy_synced_max_abs) for c in checks):.2e}): large state"
+            f"one-step error {gated:.2e} > {tol_lock:g} but within {FLOAT32_NUMPY_FACTOR:g} x "
+            f"numpy float32's own ({max(_given(c.numpy_synced_max_abs) for c in checks):.2e}): "
+            "large state"
         )
     sem = max(_given(c.float64_lockstep_max_abs) for c in checks)
     tol64 = max(ACTION_ABS["float64"], LOCKSTEP_FLOOR_FACTOR * floor64)
