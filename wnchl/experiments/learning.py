@@ -454,6 +454,16 @@ def _stage_evals(stage: str, task: str, budget: StudyBudget) -> int:
     return budget.vsr_transfer_evals if task.startswith("vsr") else budget.transfer_evals
 
 
+def _report_order(s: RunSpec) -> tuple[int, int, str, int]:
+    """Rows in the study's own order: targets as TRANSFER lists them (the study task
+    first), arms as SCREEN_ARMS does (others after, by name), then seeds."""
+    targets = [STUDY_TASK, *TRANSFER]
+    target = (s.task, s.model, s.mw)
+    t = targets.index(target) if target in targets else len(targets)
+    a = SCREEN_ARMS.index(s.arm.name) if s.arm.name in SCREEN_ARMS else len(SCREEN_ARMS)
+    return (t, a, s.arm.name, s.seed)
+
+
 def reported_specs(stage: str, out: Path, budget: StudyBudget) -> list[RunSpec]:
     """The runs the stage's last report (``OUT/<stage>.json``, same budget) covered and
     whose directories still exist. A report written before the JSON listed its runs
@@ -496,7 +506,7 @@ def write_report(
     ``--runs``) keeps one report of all its runs."""
     merged = {s.run_dir(out): s for s in reported_specs(stage, out, budget)}
     merged.update({s.run_dir(out): s for s in specs})
-    specs = list(merged.values())
+    specs = sorted(merged.values(), key=_report_order)
     groups = collect(specs, out)
     marks = budget.report_marks
     rows = summarise(groups, marks)

@@ -181,10 +181,20 @@ def score_curves(
     """Test score vs evaluations, mean ± std over seeds: one panel per (task, net), one
     line per arm. ``groups``: as :func:`wnchl.experiments.learning.collect` returns.
     ``refs``: per panel ("task net"), a horizontal reference line (value, label)."""
+    import textwrap
+
     plt = pyplot()
     panels: dict[str, list[dict[str, Any]]] = {}
     for g in groups.values():
-        panels.setdefault(f"{g['task']} {g['model']}", []).append(g)
+        if any(g["seeds"].values()):  # runs not started yet are in the report's table
+            panels.setdefault(f"{g['task']} {g['model']}", []).append(g)
+    if not panels:
+        fig, ax = plt.subplots(figsize=(5.2, 2.0))
+        ax.text(0.5, 0.5, "no test marks yet", ha="center", va="center")
+        ax.set_axis_off()
+        if title:
+            fig.suptitle(title, fontsize=11)
+        return _save(fig, path)
     n = len(panels)
     ncols = min(2, n)
     nrows = -(-n // ncols)
@@ -213,7 +223,8 @@ def score_curves(
             ax.axhline(value, color="0.4", ls="--", lw=1, label=label)
         ax.set_title(name, fontsize=10)
         ax.set_xlabel("evaluations (episodes)")
-        ax.set_ylabel(f"test score: {_fitness_label(gs[0]['task'])}")
+        ylabel = textwrap.fill(f"test score: {_fitness_label(gs[0]['task'])}", 34)
+        ax.set_ylabel(ylabel, fontsize=8)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, frameon=True, framealpha=0.8, loc="best")
     for ax in list(axes.flat)[n:]:
