@@ -73,7 +73,9 @@ def test_zoo_add_list_json_and_zoo_names_as_policy_paths(
             "test_std": 3.0,
         }
     ]
-    assert main(["zoo"]) == 0 and "zoo:ant-medium-wnchl2" in capsys.readouterr().out
+    assert main(["zoo"]) == 0
+    line = capsys.readouterr().out
+    assert "zoo:ant-medium-wnchl2" in line and "test 12.5 ± 3.0 progress (20 episodes)" in line
     (e,) = zoo.entries()
     check_entry(e, zdir, max_steps=20)
     # zoo:NAME wherever a policy path goes (one resolver: commands.eval / commands.export).

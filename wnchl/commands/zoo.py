@@ -113,10 +113,16 @@ def run(args: argparse.Namespace) -> int:
     if not items:
         print("the zoo is empty")
         return 0
+    from wnchl.tasks.base import make_task
+
     for e in items:
         mw = f" M_w={e['mw']}" if e["mw"] else ""
+        unit = make_task(e["task"]).fitness_unit  # Ant: progress reward; VSR: metres
+        n = e.get("test_episodes")
+        over = f" ({n} episodes)" if n else ""
         print(
             f"zoo:{e['name']:<22} {e['task']:<16} {e['model']}{mw:<7} {e['strategy']:<10} "
-            f"{e['evaluations']:>7} evaluations  test {e['test_mean']:.1f} ± {e['test_std']:.1f}"
+            f"{e['evaluations']:>7} evaluations  test {e['test_mean']:.1f} ± {e['test_std']:.1f} "
+            f"{unit}{over}"
         )
     return 0
