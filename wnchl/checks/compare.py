@@ -12,9 +12,10 @@ Host checks (:mod:`wnchl.checks.verify`) and emulator replays
   running, float32 rounding feeds back through the plastic state and grows: Python
   float32 vs Python float64 drifts to 1e-3 over 1000 Ant steps); where large NcHL
   weights make float32 itself miss 1e-4 on one step, C's largest one-step error must stay
-  within ``FLOAT32_NUMPY_FACTOR`` x numpy float32's (:func:`one_step_excess`). A replay on a target runs freely, so there the bound is the larger of
-  1e-4 and ``FLOAT32_FLOOR_FACTOR`` x the drift of Python float32 vs float64 on the
-  same observations (the *rounding floor*).
+  within ``FLOAT32_NUMPY_FACTOR`` x numpy float32's (:func:`one_step_excess`). A replay
+  on a target runs freely, so there the bound is the larger of 1e-4 and
+  ``FLOAT32_FLOOR_FACTOR`` x the drift of Python float32 vs float64 on the same
+  observations (the *rounding floor*).
 - int8 (Q7): at most ``QUANT_MAX_LSB`` steps of 2^-7 anywhere and at least
   ``QUANT_MIN_EQUAL`` of the action values exactly equal (float32 sums in another order
   can put a value on the other side of a Q7 step). int16 (Q15): a step (3e-5) is within

@@ -377,8 +377,7 @@ def stage_specs(
         targets = tuple(t for t in TRANSFER if t[0] in tasks)
     specs = []
     for target in targets:
-        vsr = target[0].startswith("vsr")
-        evals = budget.vsr_transfer_evals if vsr else budget.transfer_evals
+        evals = _stage_evals(stage, target[0], budget)
         specs += _specs(arms, [target], budget.transfer_seeds, evals)
     return specs
 
