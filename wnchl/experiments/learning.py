@@ -251,12 +251,13 @@ def run_all(
     out: Path,
     budget: StudyBudget,
     ex: Execution,
-    progress: Progress | None = None,
+    progress: Progress,
 ) -> None:
     """Advance every run to its budget, one after another (each spread over the workers).
-    ``progress`` counts the stage's evaluations (each run up to its budget)."""
+    ``progress`` counts the stage's evaluations (each run up to its budget); the mark
+    lines go through it, above its bar."""
     total = len(specs)
-    say = progress.write if progress is not None else ex.say
+    say = progress.write
     offset = 0  # evaluations of the runs before this one, at their budgets
     for i, spec in enumerate(specs, 1):
         label = f"[{i}/{total}] {spec.task} {spec.net} {spec.arm.name} seed{spec.seed}: "
@@ -269,8 +270,7 @@ def run_all(
         else:
 
             def seen(rec: dict[str, Any], base: int = offset, cap: int = spec.max_evals) -> None:
-                if progress is not None:
-                    progress.set(base + min(int(rec["evaluations"]), cap))
+                progress.set(base + min(int(rec["evaluations"]), cap))
 
             advance(
                 run_dir,
@@ -285,8 +285,7 @@ def run_all(
                 callback=seen,
             )
         offset += spec.max_evals
-        if progress is not None:
-            progress.set(offset)
+        progress.set(offset)
 
 
 def evaluations_done(specs: Sequence[RunSpec], out: Path) -> int:
