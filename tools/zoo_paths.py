@@ -19,25 +19,33 @@ from pathlib import Path
 import numpy as np
 
 
-def _paths(policy, task, seeds: list[int]) -> list[np.ndarray]:  # noqa: ANN001
-    """(steps + 1, 2) torso x, y per episode, the whole 1000 steps."""
-    out = []
+def _paths(policy, task, seeds: list[int]) -> tuple[list[np.ndarray], list[float]]:  # noqa: ANN001
+    """Per episode: the torso's x, y at every step of the whole 1000 steps, and the
+    fitness as trained and tested (the task's fitness, which stops at its early stop;
+    the walk goes on past it), from one run."""
+    paths, fits = [], []
     for seed in seeds:
         env = task.make_env(seed)
         try:
             ctrl = policy.controller()
             ctrl.reset()
             obs, info = env.reset(seed=seed)
-            xy = [(info.get("x", 0.0), info.get("y", 0.0))] if "x" in info else []
+            fitness = task.make_fitness()
+            fitness.start(info)
+            scoring = True
+            xy = [(info["x"], info["y"])] if "x" in info else []
             for _ in range(task.max_steps):
-                obs, _, terminated, truncated, info = env.step(ctrl.step(obs))
+                obs, reward, terminated, truncated, info = env.step(ctrl.step(obs))
                 xy.append((info["x"], info["y"]))
+                if scoring:
+                    scoring = not fitness.update(reward, info)
                 if terminated or truncated:
                     break
         finally:
             env.close()
-        out.append(np.array(xy))
-    return out
+        paths.append(np.array(xy))
+        fits.append(float(fitness.value))
+    return paths, fits
 
 
 def main(argv: list[str]) -> int:
@@ -49,7 +57,7 @@ def main(argv: list[str]) -> int:
     import wnchl
     from wnchl import zoo
     from wnchl.experiments.marks import fresh_seeds
-    from wnchl.tasks import make_task, rollout
+    from wnchl.tasks import make_task
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--episodes", type=int, default=5)
@@ -70,8 +78,7 @@ def main(argv: list[str]) -> int:
     fig, ax = plt.subplots(figsize=(8, 4.2))
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for (label, pol), color in zip(runs, colors, strict=False):
-        paths = _paths(pol, task, seeds)
-        fit = [rollout(pol, task, seed=s) for s in seeds]
+        paths, fit = _paths(pol, task, seeds)
         dx = np.mean([p[-1, 0] - p[0, 0] for p in paths])
         print(f"{label:24s} x walked {dx:6.2f} m (mean), fitness {np.mean(fit):7.1f}")
         for k, p in enumerate(paths):
