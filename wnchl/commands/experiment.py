@@ -12,6 +12,9 @@ or resumed when the command is run again; tables and figures land in
 (screen, confirm, transfer) at budget ``tiny``, ``small`` (pilots) or ``study``
 (default: screen 10k evaluations x 2 seeds, confirm 25k x 3); ``--arms`` picks the
 arms (e.g. ``pgpe,pgpe[max_speed=0.3]``), ``--runs N`` the seeds per arm of the stage.
+``--stage rq2`` trains nothing: it scores the paper's RQ2 over the Ant runs the other
+stages left on disk (each NcHL run's solution at 5k / 10k / 25k converted to WNcHL
+M_w = 2, beside the WNcHL M_w = 2 runs of the same arm) into ``OUT/rq2.md``.
 Its reports land in ``OUT/<stage>.md``; see :mod:`wnchl.experiments.learning`.
 
 ``--progress`` (default auto): on a terminal, one bar over the generations of the
@@ -55,7 +58,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         default=None,
         help="compute budget (default small; learning: study)",
     )
-    p.add_argument("--stage", choices=STAGES, help="learning: which stage to run")
+    p.add_argument(
+        "--stage",
+        choices=(*STAGES, "rq2"),
+        help="learning: which stage to run (rq2: RQ2 over the study's runs, trains nothing)",
+    )
     p.add_argument(
         "--arms", metavar="A,B", help="learning: the arms (default: the stage's own choice)"
     )
@@ -63,7 +70,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "--report-only",
         action="store_true",
         help="learning: write the stage's report from the runs on disk now, train nothing "
-        "(a study still under way: each run's marks so far)",
+        "(a study still under way: each run's marks so far; rq2: the conversions scored "
+        "before)",
     )
     p.add_argument("--out", required=True, metavar="DIR", help="experiment directory")
     p.add_argument(
@@ -97,10 +105,10 @@ def _run_learning(args: argparse.Namespace) -> int:
     if args.no_direct:
         raise WnchlError("--no-direct does not apply to learning")
     tasks = [t.strip() for t in args.tasks.split(",") if t.strip()] if args.tasks else None
-    if tasks and args.stage != "transfer":
-        raise WnchlError("learning: --tasks chooses transfer targets (--stage transfer)")
+    if tasks and args.stage not in ("transfer", "rq2"):
+        raise WnchlError("learning: --tasks chooses transfer targets (--stage transfer) or rq2's")
     if args.stage is None:
-        raise WnchlError(f"learning needs --stage ({', '.join(learning.STAGES)})")
+        raise WnchlError(f"learning needs --stage ({', '.join(learning.STAGES)}, rq2)")
     name = args.budget or "study"
     if name not in learning.BUDGETS:
         raise WnchlError(f"learning budgets: {', '.join(learning.BUDGETS)}; got {name!r}")
@@ -118,6 +126,21 @@ def _run_learning(args: argparse.Namespace) -> int:
         workers=args.workers, backend=args.backend, address=args.address, progress=args.progress
     )
     budget = learning.BUDGETS[name]
+    if args.stage == "rq2":
+        from wnchl.experiments import learning_rq2
+
+        if args.runs is not None:
+            raise WnchlError("--runs does not apply to rq2: it scores every run on disk")
+        report = learning_rq2.run(
+            budget,
+            out,
+            ex,
+            arms=[a.name for a in arms] if arms else None,
+            tasks=tasks,
+            report_only=args.report_only,
+        )
+        print(f"report: {report}")
+        return 0
     if args.runs is not None:  # seeds per arm of this stage
         if args.runs < 1:
             raise WnchlError(f"--runs must be >= 1, got {args.runs}")

@@ -235,6 +235,12 @@ def marks_for(max_evals: int, budget: StudyBudget) -> list[int]:
     return sorted(marks | {max_evals})
 
 
+def kept_marks(max_evals: int, budget: StudyBudget) -> list[int]:
+    """The marks whose solutions a run keeps (RQ2 converts them): the report marks it
+    reaches and its own budget."""
+    return sorted({m for m in budget.report_marks if m <= max_evals} | {max_evals})
+
+
 @dataclass(frozen=True)
 class Execution:
     workers: int = 1
@@ -283,6 +289,7 @@ def run_all(
                 say=say,
                 label=label,
                 callback=seen,
+                keep=kept_marks(spec.max_evals, budget),
             )
         offset += spec.max_evals
         progress.set(offset)

@@ -8,8 +8,10 @@ ES2 / PGPE / OpenAI-ES / CMA-ES, the elite for ES1, the best sample for random
 search) is scored on held-out test episodes with seeds of their own stream
 (:data:`wnchl.seeding.STREAM_TEST`); those episodes are not counted in the budget.
 Scores go to ``RUN/test_scores.jsonl`` (one line per mark, rewritten atomically), the
-solution of the last mark to ``RUN/recommended.policy``. A killed run continues from
-its last checkpoint, and a mark already scored is never scored again.
+solution of the last mark to ``RUN/recommended.policy`` and, for the marks a study
+keeps (its report marks), to ``RUN/marks/<mark>.policy``, which later analyses (RQ2's
+conversion) score again. A killed run continues from its last checkpoint, and a mark
+already scored is never scored again.
 """
 
 from __future__ import annotations
@@ -43,6 +45,7 @@ RECOMMENDED = "recommended.policy"
 # The recommended solution of the mark with the best test score so far: a noisy
 # strategy's (ES1's elite) later marks can score lower than an earlier one.
 BEST_TESTED = "best_tested.policy"
+MARKS_DIR = "marks"  # RUN/marks/<mark>.policy: the solution scored at a kept mark
 
 
 @dataclass(frozen=True)
@@ -65,7 +68,7 @@ def fresh_seeds(n: int) -> list[int]:
     return [seed_for(1, STREAM_TEST, k) for k in range(n)]
 
 
-def _test_task(name: str, task_kwargs: dict[str, Any], test: HeldOut) -> tuple[Any, list[int]]:
+def heldout_task(name: str, task_kwargs: dict[str, Any], test: HeldOut) -> tuple[Any, list[int]]:
     from wnchl.tasks.base import make_task
 
     if name.startswith("vsr"):  # episode seed k -> validation terrain k
@@ -88,6 +91,47 @@ def read_scores(run_dir: Path) -> dict[int, dict[str, Any]]:
             break
         out[int(rec["mark"])] = rec
     return out
+
+
+def mark_policy_path(run_dir: Path, mark: int) -> Path:
+    """Where a kept mark's solution lives."""
+    return Path(run_dir) / MARKS_DIR / f"{int(mark)}.policy"
+
+
+def solution_at(run_dir: Path, mark: int) -> Path | None:
+    """The file of the solution scored at ``mark``: the kept one, else the recommended or
+    best-tested file when that mark was theirs (runs scored before marks were kept);
+    None when no file holds it. A file whose test mean is not the mark's is refused."""
+    from wnchl.policyfile import read_policy_file
+
+    run_dir = Path(run_dir)
+    rec = read_scores(run_dir).get(int(mark))
+    if rec is None:
+        return None
+    for path in (mark_policy_path(run_dir, mark), run_dir / RECOMMENDED, run_dir / BEST_TESTED):
+        if not path.exists():
+            continue
+        meta = read_policy_file(path)[0].get("meta", {})
+        if meta.get("mark") != int(mark):
+            continue
+        if meta.get("test_mean") != rec["mean"]:
+            raise WnchlError(
+                f"{path}: its test mean {meta.get('test_mean')} is not the score recorded "
+                f"at {mark} evaluations ({rec['mean']}): the file is not that mark's solution"
+            )
+        return path
+    return None
+
+
+def _keep_saved(run_dir: Path, keep: Sequence[int]) -> None:
+    """Copy a kept mark's solution out of the recommended / best-tested file before the
+    run moves on and replaces them (runs scored before marks were kept)."""
+    for mark in keep:
+        dest = mark_policy_path(run_dir, mark)
+        if not dest.exists():
+            src = solution_at(run_dir, mark)
+            if src is not None:
+                atomic_write(dest, src.read_bytes())
 
 
 def _write_scores(run_dir: Path, scores: dict[int, dict[str, Any]]) -> None:
@@ -123,16 +167,19 @@ def advance(
     say: Callable[[str], None] = print,
     label: str = "",
     callback: Callable[[dict[str, Any]], None] | None = None,
+    keep: Sequence[int] = (),
 ) -> dict[int, dict[str, Any]]:
     """Train ``values`` (a `wnchl train` config without limits) in ``run_dir`` through
     every mark (evaluations, increasing) and score it at each; returns the records.
-    ``callback`` gets each generation's log record (as `wnchl.train.train`'s does)."""
+    ``callback`` gets each generation's log record (as `wnchl.train.train`'s does); the
+    solutions of the marks in ``keep`` are kept in ``RUN/marks/``."""
     import wnchl
 
     run_dir = Path(run_dir)
     execution = dict(workers=workers, backend=backend, address=address, out=str(run_dir))
     scores = read_scores(run_dir)
     _check_run_dir(run_dir, values)
+    _keep_saved(run_dir, keep)
     for mark in marks:
         if mark in scores:
             continue
@@ -157,7 +204,7 @@ def advance(
         if genome is None:
             raise WnchlError(f"{run_dir}: no solution to score at {mark} evaluations")
         spec = cfg.eval_spec()
-        task, seeds = _test_task(cfg.task, dict(cfg.task_kwargs), test)
+        task, seeds = heldout_task(cfg.task, dict(cfg.task_kwargs), test)
         policy = wnchl.policy_from_genome(genome, **spec.policy_kwargs(task))
         t0 = time.perf_counter()
         from wnchl.evaluate import evaluate_policy
@@ -193,6 +240,8 @@ def advance(
         tested.save(run_dir / RECOMMENDED)
         if all(rec["mean"] >= r["mean"] for m, r in scores.items()):
             tested.save(run_dir / BEST_TESTED)
+        if int(mark) in keep:
+            tested.save(mark_policy_path(run_dir, mark))
         _write_scores(run_dir, scores)
         say(
             f"{label}{rec['evaluations']}/{marks[-1]} evaluations (gen {rec['generation']}, "

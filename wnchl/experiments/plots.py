@@ -19,6 +19,8 @@ COLORS = {
     "HL": "#1f77b4",
     "NcHL": "#d95f02",
     "WNcHL": "#1b9e77",
+    "WNcHL trained": "#1b9e77",
+    "WNcHL converted": "#a6dba0",  # the same rules, never trained as WNcHL
     "HL-Random": "#7570b3",
     "NcHL-Random": "#8c564b",
 }
