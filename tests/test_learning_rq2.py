@@ -25,6 +25,7 @@ def _study(out: Path) -> None:
 def test_rq2_converts_each_kept_solution_and_sets_it_beside_the_trained_wnchl(
     tmp_path: Path, capsys
 ) -> None:
+    """Then: a continued run keeps the marks scored before, and a foreign file is refused."""
     out = tmp_path / "study"
     _study(out)
     runs = [out / f"runs/ant-medium/nchl/es1/seed{k}" for k in (0, 1)]
@@ -61,13 +62,7 @@ def test_rq2_converts_each_kept_solution_and_sets_it_beside_the_trained_wnchl(
     assert "as WNcHL" not in capsys.readouterr().out
     assert json.loads((out / "rq2.json").read_text())["rows"] == rows
 
-
-def test_a_continued_run_keeps_the_marks_scored_before_and_refuses_a_foreign_file(
-    tmp_path: Path, capsys
-) -> None:
-    out = tmp_path / "study"
-    assert main([*ARGS, "--stage", "screen", "--arms", "es1", "--out", str(out)]) == 0
-    run = out / "runs/ant-medium/nchl/es1/seed0"
+    run = runs[0]
     kept = mark_policy_path(run, 16)
     before = kept.read_bytes()
     kept.unlink()  # a run scored before runs kept their marks: only recommended.policy

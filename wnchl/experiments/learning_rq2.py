@@ -17,6 +17,7 @@ its table grows as they do. Writes ``OUT/rq2.md`` / ``rq2.json`` / ``rq2.png``.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 from collections.abc import Callable, Sequence
@@ -66,6 +67,17 @@ def study_runs(out: Path, budget: StudyBudget) -> list[RunSpec]:
     ]
 
 
+def _content_digest(path: Path) -> str:
+    """A policy file's content (rules and metadata), not its bytes: npz archives carry
+    the time they were written."""
+    from wnchl.policyfile import read_policy_file
+
+    meta, rules = read_policy_file(path)
+    h = hashlib.sha256(json.dumps(meta, sort_keys=True).encode())
+    h.update(np.ascontiguousarray(rules, dtype=np.float64).tobytes())
+    return h.hexdigest()
+
+
 def converted_scores(
     run_dir: Path, mark: int, test: HeldOut, *, workers: int = 1, evaluate: bool = True
 ) -> dict[str, Any] | None:
@@ -76,12 +88,16 @@ def converted_scores(
     data = json.loads(cache.read_text()) if cache.exists() else {}
     key = f"{int(mark)}:mw{MW}"
     rec = data.get(key)
-    if rec and rec["episodes"] == test.episodes and rec["max_steps"] == test.max_steps:
+    path = solution_at(run_dir, mark)  # checked against the mark's test record
+    digest = None if path is None else _content_digest(path)
+    if (
+        rec
+        and rec["episodes"] == test.episodes
+        and rec["max_steps"] == test.max_steps
+        and digest in (None, rec.get("sha256"))  # the very solution it converted
+    ):
         return rec
-    if not evaluate:
-        return None
-    path = solution_at(run_dir, mark)
-    if path is None:
+    if not evaluate or path is None:
         return None
     import wnchl
     from wnchl.evaluate import evaluate_policy
@@ -104,6 +120,7 @@ def converted_scores(
         "max_steps": test.max_steps,
         "w0": policy.w0,
         "solution": path.name,
+        "sha256": digest,
         "nchl_mean": policy.meta.get("test_mean"),
         "scores": [float(v) for v in s],
         "mean": float(s.mean()),
