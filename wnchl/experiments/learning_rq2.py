@@ -20,6 +20,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import re
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -55,10 +56,11 @@ def study_runs(out: Path, budget: StudyBudget) -> list[RunSpec]:
             found.setdefault(s.run_dir(out), s)
     for seed_dir in sorted(Path(out).glob("runs/ant-*/*/*/seed*")):
         task, net, key = seed_dir.parts[-4:-1]
-        if seed_dir in found or key not in ARMS or net not in ("nchl", f"wnchl{MW}"):
+        m = re.fullmatch(r"seed(\d+)", seed_dir.name)
+        if seed_dir in found or m is None or key not in ARMS or net not in ("nchl", f"wnchl{MW}"):
             continue
         model, mw = ("nchl", None) if net == "nchl" else ("wnchl", MW)
-        seed = int(seed_dir.name.removeprefix("seed"))
+        seed = int(m.group(1))
         found[seed_dir] = RunSpec(task, model, mw, parse_arm(key), seed, 0)
     return [
         s
@@ -85,7 +87,10 @@ def converted_scores(
     from the run's cache, else scored now (unless not ``evaluate``). None when the run
     kept no solution for that mark."""
     cache = Path(run_dir) / CONVERTED
-    data = json.loads(cache.read_text()) if cache.exists() else {}
+    try:
+        data = json.loads(cache.read_text()) if cache.exists() else {}
+    except ValueError:
+        data = {}  # a damaged cache is scored again, never trusted
     key = f"{int(mark)}:mw{MW}"
     rec = data.get(key)
     path = solution_at(run_dir, mark)  # checked against the mark's test record
