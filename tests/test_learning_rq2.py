@@ -50,7 +50,7 @@ def test_rq2_converts_each_kept_solution_and_sets_it_beside_the_trained_wnchl(
         conv.append(got["converted"])
     f_n = [r["mean"] for r in row["nchl"]]
     want = np.mean(conv) / np.mean(f_n) if np.mean(f_n) > 0 else None
-    assert (row["ratio_converted"] is None or np.isnan(row["ratio_converted"])) == (want is None)
+    assert (row["ratio_converted"] is None) == (want is None)
     if want is not None:
         assert np.isclose(row["ratio_converted"], want)
     trained = read_scores(out / "runs/ant-medium/wnchl2/es1/seed0")[16]["mean"]

@@ -136,10 +136,11 @@ def converted_scores(
     return rec
 
 
-def _ratio(num: Sequence[float], den: Sequence[float]) -> float:
-    """Ratio of means over runs; NaN without runs or against an NcHL that does not walk."""
+def _ratio(num: Sequence[float], den: Sequence[float]) -> float | None:
+    """Ratio of means over runs; None (JSON null) without runs or against an NcHL that
+    does not walk forward."""
     if not num or not den or np.mean(den) <= 0:
-        return math.nan
+        return None
     return float(np.mean(num) / np.mean(den))
 
 
