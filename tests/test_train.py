@@ -107,6 +107,20 @@ def test_interrupted_and_resumed_equals_uninterrupted(tmp_path: Path, es: str) -
     a = wnchl.load_policy(tmp_path / "full" / "best.policy")
     b = wnchl.load_policy(tmp_path / "part" / "best.policy")
     assert np.array_equal(a.rules, b.rules)
+    # The strategy's own pick is written beside the best sample, and it is the
+    # checkpoint's: ES1's elite, the others' distribution mean (random search: none).
+    ck = read_checkpoint(tmp_path / "part")
+    field = {"es1": "elite", "es1-reeval": "elite", "es2": "theta", "openai-es": "theta"}
+    field |= {"pgpe": "center", "cmaes": "mean", "sep-cmaes": "mean"}
+    rec = tmp_path / "part" / "recommended.policy"
+    if es == "random":
+        assert not rec.exists()
+        return
+    got = wnchl.load_policy(rec)
+    assert got.meta["generation"] == 6 and got.meta["evaluations"] == ck.book["evaluations"]
+    assert np.array_equal(got.genome(), getattr(ck.state, field[es]))
+    full = wnchl.load_policy(tmp_path / "full" / "recommended.policy")
+    assert np.array_equal(full.rules, got.rules) and full.meta == got.meta
 
 
 @pytest.mark.parametrize("es,pop,episodes", [("es1", 8, 1), ("es2", 6, 2), ("pgpe", 4, 3)])

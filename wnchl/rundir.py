@@ -55,9 +55,14 @@ CONFIG_JSON = "config.json"
 CONFIG_TOML = "config.toml"
 LOG = "log.jsonl"
 BEST = "best.policy"
+# The strategy's recommended solution (ES1's elite, the distribution mean of ES2 / PGPE /
+# OpenAI-ES / CMA-ES), as of the checkpoint; a learning-study mark adds its test scores.
+RECOMMENDED = "recommended.policy"
 PROVENANCE = "provenance.json"
 CHECKPOINTS = (CHECKPOINT, OLD_PICKLE)  # every name a checkpoint may have (one per format)
-RUN_FILES = frozenset((LOCK, CONFIG_JSON, CONFIG_TOML, LOG, BEST, PROVENANCE, *CHECKPOINTS))
+RUN_FILES = frozenset(
+    (LOCK, CONFIG_JSON, CONFIG_TOML, LOG, BEST, RECOMMENDED, PROVENANCE, *CHECKPOINTS)
+)
 _UNSTARTED_FILES = frozenset((LOCK, CONFIG_JSON, CONFIG_TOML, PROVENANCE))
 _TEMP = re.compile(r"\.(?P<name>.+)\.[^.]+\.tmp\Z")  # atomic_write's temp files
 
@@ -336,6 +341,10 @@ class RunDir:
     def write_best(self, policy: Policy) -> None:
         crash_point()
         policy.save(self.path / BEST)
+
+    def write_recommended(self, policy: Policy) -> None:
+        crash_point()
+        policy.save(self.path / RECOMMENDED)
 
     def drop_best(self) -> None:
         if (self.path / BEST).exists():

@@ -38,6 +38,7 @@ from wnchl.rundir import (  # noqa: F401 - the run file names are part of this m
     CONFIG_JSON,
     CONFIG_TOML,
     LOG,
+    RECOMMENDED,
     RunDir,
     read_log,
 )
@@ -590,6 +591,7 @@ def resume(
         state, book = ck.state, dict(ck.book)
         _write_config(run, _resolve(setup.cfg, setup.strategy))  # gens may have been extended
         _sync_best(run, book, setup)
+        _sync_recommended(run, state, book, setup)
         run.start_log(state.generation)
         return _loop(setup, run, state, book, progress, callback)
 
@@ -657,16 +659,19 @@ def _loop(
             committed = (state, book)
             if state.generation % cfg.checkpoint_every == 0:
                 run.write_checkpoint(encode_checkpoint(cfg, *committed))
+                _write_recommended(run, *committed, setup)
                 written = committed
             bar.update(rec)
             if callback is not None:
                 callback(rec)
         if committed is not written:  # the last generation, or a stop on the budget
             run.write_checkpoint(encode_checkpoint(cfg, *committed))
+            _write_recommended(run, *committed, setup)
     except KeyboardInterrupt:
         interrupted = True
         run.write_checkpoint(encode_checkpoint(cfg, *committed))
         _sync_best(run, committed[1], setup)  # best.policy may be ahead of the checkpoint
+        _write_recommended(run, *committed, setup)
     finally:
         bar.close()
         backend.close()
@@ -695,6 +700,53 @@ def _best_policy(book: dict[str, Any], setup: _Setup) -> Policy:
         "activation_dtype": default_activation_dtype(cfg.arithmetic, cfg.activation_dtype),
     }
     return dataclasses.replace(pol, meta=meta)
+
+
+def _recommended_policy(state: Any, book: dict[str, Any], setup: _Setup) -> Policy | None:
+    """The strategy's recommended solution in ``state`` as a policy (None: it has none,
+    e.g. random search, whose best sample is best.policy)."""
+    import wnchl
+    from wnchl.policy import default_activation_dtype
+
+    x = setup.strategy.recommended(state)
+    if x is None:
+        return None
+    cfg = setup.cfg
+    pol = wnchl.policy_from_genome(np.asarray(x), **setup.pkw)
+    meta = {
+        "solution": setup.strategy.recommended_kind(),
+        "generation": int(state.generation),
+        "evaluations": int(book["evaluations"]),
+        "es": cfg.es,
+        "train_seed": cfg.seed,
+        "task_kwargs": dict(cfg.task_kwargs),
+        "arithmetic": cfg.arithmetic,
+        "activation_dtype": default_activation_dtype(cfg.arithmetic, cfg.activation_dtype),
+    }
+    return dataclasses.replace(pol, meta=meta)
+
+
+def _write_recommended(run: RunDir, state: Any, book: dict[str, Any], setup: _Setup) -> None:
+    pol = _recommended_policy(state, book, setup)
+    if pol is not None:
+        run.write_recommended(pol)
+
+
+def _sync_recommended(run: RunDir, state: Any, book: dict[str, Any], setup: _Setup) -> None:
+    """Make recommended.policy the checkpoint's (a kill may leave the one before it). A
+    file with the checkpoint's solution is kept as it is (a study mark's test scores)."""
+    import wnchl
+
+    want = _recommended_policy(state, book, setup)
+    if want is None:
+        return
+    try:
+        have = wnchl.load_policy(run.path / RECOMMENDED)
+        if np.array_equal(have.rules, want.rules):
+            return
+    except WnchlError:
+        pass
+    run.write_recommended(want)
 
 
 def _sync_best(run: RunDir, book: dict[str, Any], setup: _Setup) -> None:

@@ -11,11 +11,13 @@ from __future__ import annotations
 import argparse
 import sys
 import tomllib
+from pathlib import Path
 from typing import Any
 
 from wnchl.errors import ConfigError
 from wnchl.es import STRATEGIES
 from wnchl.parallel import BACKENDS
+from wnchl.rundir import RECOMMENDED
 from wnchl.train import load_config_file, make_config, resume, train
 from wnchl.vocab import (
     ACTIVATION_DTYPES,
@@ -233,4 +235,16 @@ def run(args: argparse.Namespace) -> int:
         f"done: {result.generations} generations, best fitness {result.best_fitness:.6g} "
         f"(generation {result.best_generation}); policy: {result.run_dir / 'best.policy'}"
     )
+    recommended = result.run_dir / RECOMMENDED
+    if recommended.exists():
+        # The best single episode is often a lucky one; the strategy's own pick is the
+        # one the learning study scores on held-out episodes.
+        kind = _solution_kind(recommended)
+        print(f"recommended solution ({kind}): {recommended}")
     return 0
+
+
+def _solution_kind(path: Path) -> str:
+    from wnchl.policyfile import read_policy_file
+
+    return str(read_policy_file(path)[0].get("meta", {}).get("solution", "recommended"))

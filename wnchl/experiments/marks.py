@@ -29,6 +29,7 @@ import numpy as np
 from wnchl.checkpoint import CHECKPOINT, read_checkpoint
 from wnchl.errors import WnchlError
 from wnchl.fileio import atomic_write
+from wnchl.rundir import RECOMMENDED
 from wnchl.seeding import STREAM_TEST, seed_for
 from wnchl.train import (
     CONFIG_JSON,
@@ -41,7 +42,6 @@ from wnchl.train import (
 )
 
 SCORES = "test_scores.jsonl"
-RECOMMENDED = "recommended.policy"
 # The recommended solution of the mark with the best test score so far: a noisy
 # strategy's (ES1's elite) later marks can score lower than an earlier one.
 BEST_TESTED = "best_tested.policy"
