@@ -137,7 +137,16 @@ def boxes(
             )
             bp["boxes"][0].set_facecolor(COLORS.get(label, "grey"))
             labels_seen.setdefault(label, bp["boxes"][0])
-            ax.scatter(np.full(v.size, pos), v, s=9, color="black", zorder=3)
+            # Points in the box's colour: a group of one run has no visible box.
+            ax.scatter(
+                np.full(v.size, pos),
+                v,
+                s=18,
+                color=COLORS.get(label, "grey"),
+                edgecolors="black",
+                linewidths=0.6,
+                zorder=3,
+            )
             top = max(top, float(v.max()))
             xs.append(pos)
             pos += 1.0
