@@ -609,6 +609,7 @@ def _loop(
     backend = make_backend(cfg.backend, setup.spec, cfg.workers, cfg.address)
     trackers = Trackers(cfg.trackers(), run.path, cfg.to_dict())
     interrupted = False
+    shown: np.ndarray | None = None  # the recommended solution last written
     try:
         while limit is None or state.generation < limit:
             gen = state.generation
@@ -659,14 +660,14 @@ def _loop(
             committed = (state, book)
             if state.generation % cfg.checkpoint_every == 0:
                 run.write_checkpoint(encode_checkpoint(cfg, *committed))
-                _write_recommended(run, *committed, setup)
+                shown = _write_recommended(run, *committed, setup, unless=shown)
                 written = committed
             bar.update(rec)
             if callback is not None:
                 callback(rec)
         if committed is not written:  # the last generation, or a stop on the budget
             run.write_checkpoint(encode_checkpoint(cfg, *committed))
-            _write_recommended(run, *committed, setup)
+        _write_recommended(run, *committed, setup)  # at the end, with the final counts
     except KeyboardInterrupt:
         interrupted = True
         run.write_checkpoint(encode_checkpoint(cfg, *committed))
@@ -726,10 +727,23 @@ def _recommended_policy(state: Any, book: dict[str, Any], setup: _Setup) -> Poli
     return dataclasses.replace(pol, meta=meta)
 
 
-def _write_recommended(run: RunDir, state: Any, book: dict[str, Any], setup: _Setup) -> None:
+def _write_recommended(
+    run: RunDir,
+    state: Any,
+    book: dict[str, Any],
+    setup: _Setup,
+    *,
+    unless: np.ndarray | None = None,
+) -> np.ndarray | None:
+    """Write recommended.policy, unless the solution is ``unless`` (already on disk: ES1's
+    elite holds for many generations, and each write is an fsync). Returns the solution."""
+    x = setup.strategy.recommended(state)
+    if x is None or (unless is not None and np.array_equal(x, unless)):
+        return unless
     pol = _recommended_policy(state, book, setup)
-    if pol is not None:
-        run.write_recommended(pol)
+    assert pol is not None
+    run.write_recommended(pol)
+    return np.array(x, copy=True)
 
 
 def _sync_recommended(run: RunDir, state: Any, book: dict[str, Any], setup: _Setup) -> None:
