@@ -20,6 +20,10 @@ def test_every_shipped_recipe_is_a_valid_config_with_a_description() -> None:
         assert cfg.task and description(name)
     fast = load_recipe("ant-fast")
     assert fast["task"] == "ant-medium" and fast["model"] == "nchl" and fast["max_evals"] <= 25000
+    # It is the learning study's arm whose run it reproduces, setting for setting.
+    from wnchl.experiments.learning import ARMS
+
+    assert {k: fast[k] for k in ARMS["es1-reeval"]} == ARMS["es1-reeval"]
 
 
 def test_recipe_list_and_unknown_recipe(capsys) -> None:
