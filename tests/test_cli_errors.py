@@ -135,8 +135,11 @@ def test_ctrl_c_early_is_interrupted_exit_130(tmp_path: Path) -> None:
     # instruction of wnchl's CLI on: while the command modules import, while the run starts.
     # An interval timer in this process (not a thread, whose start the main thread would wait
     # for inside the harness) fires the group-wide SIGINT once main() is running.
+    # SIGINT as a terminal gives it: a suite started in the background by a shell without
+    # job control inherits it ignored, and Python keeps an ignored SIGINT ignored.
     code = (
         "import os, signal, sys\n"
+        "signal.signal(signal.SIGINT, signal.default_int_handler)\n"
         "from wnchl.cli import main\n"
         "signal.signal(signal.SIGALRM, lambda *_: os.killpg(0, signal.SIGINT))\n"
         "signal.setitimer(signal.ITIMER_REAL, float(sys.argv[1]))\n"
