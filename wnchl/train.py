@@ -683,15 +683,11 @@ def _loop(
     )
 
 
-def _best_policy(book: dict[str, Any], setup: _Setup) -> Policy:
-    import wnchl
+def _run_meta(cfg: TrainConfig) -> dict[str, Any]:
+    """How a run's policies were trained, recorded in each policy file it writes."""
     from wnchl.policy import default_activation_dtype
 
-    cfg = setup.cfg
-    pol = wnchl.policy_from_genome(book["best_genome"], **setup.pkw)
-    meta = {
-        "fitness": book["best_fitness"],
-        "generation": book["best_generation"],
+    return {
         "es": cfg.es,
         "episodes": cfg.episodes,
         "train_seed": cfg.seed,
@@ -700,6 +696,17 @@ def _best_policy(book: dict[str, Any], setup: _Setup) -> Policy:
         "arithmetic": cfg.arithmetic,
         "activation_dtype": default_activation_dtype(cfg.arithmetic, cfg.activation_dtype),
     }
+
+
+def _best_policy(book: dict[str, Any], setup: _Setup) -> Policy:
+    import wnchl
+
+    pol = wnchl.policy_from_genome(book["best_genome"], **setup.pkw)
+    meta = {
+        "fitness": book["best_fitness"],
+        "generation": book["best_generation"],
+        **_run_meta(setup.cfg),
+    }
     return dataclasses.replace(pol, meta=meta)
 
 
@@ -707,22 +714,16 @@ def _recommended_policy(state: Any, book: dict[str, Any], setup: _Setup) -> Poli
     """The strategy's recommended solution in ``state`` as a policy (None: it has none,
     e.g. random search, whose best sample is best.policy)."""
     import wnchl
-    from wnchl.policy import default_activation_dtype
 
     x = setup.strategy.recommended(state)
     if x is None:
         return None
-    cfg = setup.cfg
     pol = wnchl.policy_from_genome(np.asarray(x), **setup.pkw)
     meta = {
         "solution": setup.strategy.recommended_kind(),
         "generation": int(state.generation),
         "evaluations": int(book["evaluations"]),
-        "es": cfg.es,
-        "train_seed": cfg.seed,
-        "task_kwargs": dict(cfg.task_kwargs),
-        "arithmetic": cfg.arithmetic,
-        "activation_dtype": default_activation_dtype(cfg.arithmetic, cfg.activation_dtype),
+        **_run_meta(setup.cfg),
     }
     return dataclasses.replace(pol, meta=meta)
 
