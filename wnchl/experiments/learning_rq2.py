@@ -81,11 +81,17 @@ def _content_digest(path: Path) -> str:
 
 
 def converted_scores(
-    run_dir: Path, mark: int, test: HeldOut, *, workers: int = 1, evaluate: bool = True
+    run_dir: Path,
+    mark: int,
+    test: HeldOut,
+    *,
+    workers: int = 1,
+    evaluate: bool = True,
+    say: Callable[[str], None] | None = None,
 ) -> dict[str, Any] | None:
     """The NcHL run's solution at ``mark`` run as WNcHL M_w = 2 on the held-out episodes:
-    from the run's cache, else scored now (unless not ``evaluate``). None when the run
-    kept no solution for that mark."""
+    from the run's cache, else scored now (unless not ``evaluate``; ``say`` gets a line
+    when it is). None when the run kept no solution for that mark."""
     cache = Path(run_dir) / CONVERTED
     try:
         data = json.loads(cache.read_text()) if cache.exists() else {}
@@ -133,6 +139,8 @@ def converted_scores(
     }
     data[key] = rec
     atomic_write(cache, (json.dumps(data, indent=1, sort_keys=True) + "\n").encode())
+    if say is not None:
+        say(f"rq2 {run_dir} @ {mark}: as WNcHL M_w = {MW} {rec['mean']:.1f} ± {rec['std']:.1f}")
     return rec
 
 
@@ -178,15 +186,10 @@ def tabulate(
                     direct.append(run)
                     continue
                 c = converted_scores(
-                    s.run_dir(out), mark, budget.test, workers=workers, evaluate=evaluate
+                    s.run_dir(out), mark, budget.test, workers=workers, evaluate=evaluate, say=say
                 )
                 if c is None:
                     missing.append(s.seed)
-                elif evaluate:
-                    say(
-                        f"rq2 {task} {arm} seed{s.seed} @ {mark}: NcHL {rec['mean']:.1f}, "
-                        f"as WNcHL M_w = {MW} {c['mean']:.1f} ± {c['std']:.1f}"
-                    )
                 conv_mean = None if c is None else c["mean"]
                 nchl.append({**run, "converted": conv_mean, "w0": None if c is None else c["w0"]})
             if not nchl and not direct:
