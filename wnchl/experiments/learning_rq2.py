@@ -44,7 +44,6 @@ MW = 2  # the paper's RQ2 window
 CONVERTED = "converted.json"
 # The paper's F ratios (converted, trained directly): ES1, W0 = 0, 10 runs, 20 000 evaluations.
 PAPER_RATIOS = {"ant-medium": (0.14, 0.83), "ant-high": (0.11, 0.64)}
-ROW_KEYS = ("task", "arm", "mark")
 
 
 def study_runs(out: Path, budget: StudyBudget) -> list[RunSpec]:
