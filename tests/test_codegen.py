@@ -87,6 +87,61 @@ def test_float64_export_matches_naive_and_python(model, seed):
 FLOAT32_BOUND = ACTION_ABS["float32"]  # see wnchl.checks.compare: ε ≈ 6e-8, ~25 steps
 
 
+TANH_ALL_C = """#include <stddef.h>
+#include "wnchl_math.h"
+void tanh_all(const float *restrict x, float *restrict y, size_t n)
+{
+    for (size_t i = 0; i < n; ++i) {
+        y[i] = wnchl_tanh_f32(x[i]);
+    }
+}
+"""
+
+
+def _c_tanh32(extra: tuple[str, ...] = ()):
+    import cffi
+    from wnchl.c_runtime import read
+
+    files = {"tanh_all.c": TANH_ALL_C, "wnchl_math.h": read("wnchl_math.h")}
+    so = build(files, ["tanh_all.c"], kind="shared", output="libt32.so", flags=STRICT + OPT + extra)
+    ffi = cffi.FFI()
+    ffi.cdef("void tanh_all(const float *x, float *y, size_t n);")
+    lib = ffi.dlopen(str(so))
+
+    def run(x):
+        x = np.ascontiguousarray(x, dtype=np.float32)
+        y = np.empty_like(x)
+        lib.tanh_all(ffi.from_buffer("float[]", x), ffi.from_buffer("float[]", y), x.size)
+        return y
+
+    return run
+
+
+def test_c_tanh32_accuracy_and_forms():
+    """wnchl_tanh_f32 (no libm): within 1.6 ulp of float64 tanh on every 61st float in
+    [2^-14, 9.5] (tools/tanh32.py checks them all), odd, exact at the edges, and its
+    vector-CPU form (bit masks) gives the bits of the scalar-CPU form on any input."""
+    tanh, scalar = _c_tanh32(), _c_tanh32(("-DWNCHL_TANH_SCALAR",))
+    lo, hi = np.array([2.0**-14, 9.5], dtype=np.float32).view(np.int32)
+    x = np.arange(lo, hi, 61, dtype=np.int32).view(np.float32)
+    want = np.tanh(x.astype(np.float64))
+    ulp = np.spacing(want.astype(np.float32)).astype(np.float64)
+    err = np.abs(tanh(x).astype(np.float64) - want) / ulp
+    assert err.max() <= 1.6
+    assert 0.5 < err.max()  # an approximation, not libm's correctly rounded values
+    assert np.array_equal(tanh(-x), -tanh(x))
+    edge = np.array([0.0, -0.0, 1e-40, -1e-40, 2.0**-13, np.inf, -np.inf, 9.02, 3e38, -3e38])
+    got = tanh(edge)
+    want = np.array([0, -0.0, 1e-40, -1e-40, 2.0**-13, 1, -1, 1, 1, -1], dtype=np.float32)
+    assert np.array_equal(got, want)
+    assert np.array_equal(np.signbit(got), np.signbit(edge))
+    assert np.isnan(tanh(np.array([np.nan, -np.nan]))).all()
+    bits = (np.arange(2**20, dtype=np.uint64) * 4093 % 2**32).astype(np.uint32).view(np.float32)
+    a, b = tanh(bits), scalar(bits)
+    assert np.array_equal(a.view(np.uint32)[~np.isnan(a)], b.view(np.uint32)[~np.isnan(a)])
+    assert np.array_equal(np.isnan(a), np.isnan(b))
+
+
 @pytest.mark.parametrize("model", ["wnchl", "nchl", "hl"])
 def test_float32_export_within_bound(model):
     rng = np.random.default_rng(7)

@@ -276,13 +276,14 @@ def test_a_chaotic_trained_controller_is_not_failed_by_one_lucky_draw():
     e32 = rep32.episodes[0]
     assert e32.lockstep_synced_max_abs is not None and e32.numpy_synced_max_abs is not None
     assert e32.lockstep_synced_max_abs > 1e-4  # large state: beyond the fixed bound
-    # WNcHL's C sums its window in one scalar order: 0.7x-6.9x numpy's float32 error on
-    # zoo:ant-medium-wnchl2 (seed 1: 1.5e-3 vs 2.2e-4), correct code all the same.
+    # WNcHL's C sums its window in one scalar order: 0.25x-3.2x numpy's float32 error on
+    # zoo:ant-medium-wnchl2 (seeds 0-3; 0.7x-6.9x with libm's tanhf, seed 1: 1.5e-3 vs
+    # 2.2e-4, before the C took its own float32 tanh), correct code all the same.
     wn = wnchl.load_policy(zoo.path_of("ant-medium-wnchl2"))
     rep_wn = verify(wn, episodes=2, dtype="float32", name="zoo_wn32")
     assert rep_wn.passed, rep_wn.to_text()
-    assert any(_ratio(e) > 4 for e in rep_wn.episodes), (
-        "the case that a 4x allowance failed is no longer exercised"
+    assert any(_ratio(e) > 2 for e in rep_wn.episodes), (
+        "the case that a 'no worse than numpy' rule would fail is no longer exercised"
     )
 
 
