@@ -227,9 +227,9 @@ def test_emulator_run_agrees_with_python(name, model, adt):
     else:
         assert chk.cost_unit == "instructions"
         assert 0 < chk.stack_used + chk.size.stack_main <= chk.size.stack_estimate
-    if adt == "int8" or tg.family == "cortex_m":
-        # the same C on another target: bit-equal (libm and IEEE float agree here)
-        assert chk.bits_equal_host == 1.0
+    # The same C on another target: bit-equal in every format, float too (the kernel's
+    # float32 tanh is its own; with each libm's tanhf AVR float was 25-35 % bit-equal).
+    assert chk.bits_equal_host == 1.0
 
 
 @pytest.mark.toolchain
