@@ -123,16 +123,11 @@
 #define WNCHL_JAM 1
 #endif
 
-/* The WNcHL switches below reorder loops for a CPU with vector units and data caches (x86
- * with SSE2, Arm with NEON, ...); on the microcontrollers (no vector unit, no data cache)
- * they would add loads and stores and save nothing, so there they default to off. None
- * of them changes a result bit (same operations, same order): the tests build both ways. */
-#if defined(__SSE2__) || defined(_M_X64) || defined(__ARM_NEON) || defined(__ALTIVEC__)       \
-    || defined(__riscv_vector)
-#define WNCHL_VECTOR_CPU 1
-#else
-#define WNCHL_VECTOR_CPU 0
-#endif
+/* The WNcHL switches below reorder loops for a CPU with vector units and data caches
+ * (WNCHL_VECTOR_CPU, wnchl_math.h); on the microcontrollers (no vector unit, no data
+ * cache) they would add loads and stores and save nothing, so there they default to off.
+ * None of them changes a result bit (same operations, same order): the tests build both
+ * ways. */
 
 /* WNCHL_TANH_PASS 1: the post loop stores z / 2 and a second pass takes the tanh, so the
  * loop that forms z has no call in it and vectorises (the stored z / 2 is exact). Real

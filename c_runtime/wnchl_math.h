@@ -13,6 +13,16 @@
 #include <stdint.h>
 #include <string.h>
 
+/* 1 on CPUs with vector units and data caches (x86 with SSE2, Arm with NEON, ...), 0 on
+ * the microcontrollers: loop layouts (wnchl_kernel_float.h) and the float32 tanh's form
+ * follow it. */
+#if defined(__SSE2__) || defined(_M_X64) || defined(__ARM_NEON) || defined(__ALTIVEC__)       \
+    || defined(__riscv_vector)
+#define WNCHL_VECTOR_CPU 1
+#else
+#define WNCHL_VECTOR_CPU 0
+#endif
+
 /* Constant tables (rules, W0, recorded observations): on AVR they must be declared PROGMEM to stay in
  * flash (otherwise avr-gcc copies them to the 2 kB of SRAM at start-up) and read with
  * pgm_read_*; elsewhere `static const` already lands in flash and a plain read works. */
@@ -49,8 +59,8 @@ static inline double wnchl_finite_or_zero_f64(double x, int *bad)
 
 /* tanh in float32 without libm: the same bits on every target (IEEE float, built with
  * -ffp-contract=off; libm's tanhf differs between glibc, newlib and avr-libc), and on
- * vector CPUs a loop of it vectorises (the kernel's tanh pass: ~5 instructions a neuron on
- * the host instead of glibc's ~90). Below |x| = 0.625: x + x^3 P(x^2); above:
+ * vector CPUs a loop of it vectorises (the kernel's tanh pass: ~22 instructions a neuron
+ * with SSE2 instead of glibc's ~90). Below |x| = 0.625: x + x^3 P(x^2); above:
  * 1 - 2 / (2^t + 1), t = 2|x| log2(e) clamped at 26 (tanh(9.011) rounds to 1.0f), as
  * 2^n 2^f with n = round(t), |f| <= 1/2. P and the 2^f polynomial are least-squares fits
  * (tools/tanh32.py refits them and checks every float). Error: at most 1.6 ulp (numpy's
@@ -94,9 +104,7 @@ static inline float wnchl_tanh_big_f32(float t)
 #define WNCHL_TANH_2LOG2E 0x1.715476p+1f /* 2 log2(e), rounded to float */
 
 /* WNCHL_TANH_SCALAR defined: the scalar CPUs' form everywhere (tests compare the two). */
-#if !defined(WNCHL_TANH_SCALAR)                                                              \
-    && (defined(__SSE2__) || defined(_M_X64) || defined(__ARM_NEON) || defined(__ALTIVEC__)   \
-        || defined(__riscv_vector))
+#if WNCHL_VECTOR_CPU && !defined(WNCHL_TANH_SCALAR)
 /* Both forms, then the choices as bit masks (all ones where taken): a compiler that keeps
  * floating-point traps (the default) would not turn ?: on floats into vector selects. */
 static inline float wnchl_tanh_f32(float x)
