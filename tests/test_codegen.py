@@ -128,7 +128,7 @@ def test_c_tanh32_accuracy_and_forms():
     ulp = np.spacing(want.astype(np.float32)).astype(np.float64)
     err = np.abs(tanh(x).astype(np.float64) - want) / ulp
     assert err.max() <= 1.6
-    assert 0.5 < err.max()  # an approximation, not libm's correctly rounded values
+    assert 0.5 < err.max()  # the measure sees the approximation error (it is not vacuous)
     assert np.array_equal(tanh(-x), -tanh(x))
     edge = np.array([0.0, -0.0, 1e-40, -1e-40, 2.0**-13, np.inf, -np.inf, 9.02, 3e38, -3e38])
     got = tanh(edge)
