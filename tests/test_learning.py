@@ -225,5 +225,11 @@ def test_transfer_tasks_keeps_only_those_targets(tmp_path: Path, capsys) -> None
     assert runs == ["runs/ant-medium/wnchl2/es1/seed0"]  # ant-medium's target is its WNcHL
     assert main([*args, "--tasks", "ant-low"]) == 2
     assert "transfer has no task ant-low" in capsys.readouterr().err
+    # task/net picks one target of a task that has two.
+    assert main([*args, "--tasks", "ant-high/wnchl2"]) == 0
+    runs = sorted(str(p.relative_to(out)) for p in out.glob("runs/ant-high/*/*/seed*"))
+    assert runs == ["runs/ant-high/wnchl2/es1/seed0"]
+    assert main([*args, "--tasks", "ant-high/wnchl4"]) == 2
+    assert "transfer has no task ant-high/wnchl4" in capsys.readouterr().err
     screen = [*ARGS, "--stage", "screen", "--tasks", "ant-medium", "--out", str(out)]
     assert main(screen) == 2

@@ -88,7 +88,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         default=None,
         metavar="T1,T2",
         help="only these tasks (comma-separated presets of the experiment; learning: "
-        "the transfer targets on them)",
+        "the transfer targets on them, or one target as task/net: ant-high/wnchl2)",
     )
     p.add_argument(
         "--no-direct",

@@ -358,7 +358,8 @@ def stage_specs(
 ) -> list[RunSpec]:
     """The runs of ``stage``; without ``arms``, confirm takes the two best arms of the
     screen (by the mean test score at the screen budget) and transfer the best of confirm.
-    ``tasks`` keeps only the transfer targets on those tasks (``ant-medium``: its WNcHL)."""
+    ``tasks`` keeps only the transfer targets on those tasks (``ant-medium``: its WNcHL), or
+    names one as task/net (``ant-high/wnchl2``)."""
     if stage not in STAGES:
         raise WnchlError(f"unknown stage {stage!r} (known: {', '.join(STAGES)})")
     if stage == "screen":
@@ -376,16 +377,33 @@ def stage_specs(
         return _specs(arms, [STUDY_TASK], budget.confirm_seeds, budget.confirm_evals)
     targets: tuple[Target, ...] = TRANSFER
     if tasks:
-        unknown = sorted(set(tasks) - {t[0] for t in TRANSFER})
-        if unknown:
-            known = ", ".join(dict.fromkeys(t[0] for t in TRANSFER))
-            raise WnchlError(f"transfer has no task {', '.join(unknown)} (its tasks: {known})")
-        targets = tuple(t for t in TRANSFER if t[0] in tasks)
+        targets = _chosen_targets(tasks)
     specs = []
     for target in targets:
         evals = _stage_evals(stage, target[0], budget)
         specs += _specs(arms, [target], budget.transfer_seeds, evals)
     return specs
+
+
+def _target_name(target: Target) -> str:
+    task, model, mw = target
+    return f"{task}/{model}{mw or ''}"
+
+
+def _chosen_targets(tasks: Sequence[str]) -> tuple[Target, ...]:
+    """The transfer targets named by ``tasks``: a task (all its targets) or task/net, the
+    run directory's two levels (``ant-high/wnchl2``); in TRANSFER's order."""
+    known_tasks = {t[0] for t in TRANSFER}
+    names = {_target_name(t) for t in TRANSFER}
+    unknown = sorted(t for t in tasks if t not in known_tasks and t not in names)
+    if unknown:
+        known = ", ".join(dict.fromkeys(t[0] for t in TRANSFER))
+        nets = ", ".join(_target_name(t) for t in TRANSFER)
+        raise WnchlError(
+            f"transfer has no task {', '.join(unknown)} (its tasks: {known}; "
+            f"or one target: {nets})"
+        )
+    return tuple(t for t in TRANSFER if t[0] in tasks or _target_name(t) in tasks)
 
 
 # --- reports ---------------------------------------------------------------------------
