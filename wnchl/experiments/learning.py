@@ -400,8 +400,7 @@ def _chosen_targets(tasks: Sequence[str]) -> tuple[Target, ...]:
         known = ", ".join(dict.fromkeys(t[0] for t in TRANSFER))
         nets = ", ".join(_target_name(t) for t in TRANSFER)
         raise WnchlError(
-            f"transfer has no task {', '.join(unknown)} (its tasks: {known}; "
-            f"or one target: {nets})"
+            f"transfer has no task {', '.join(unknown)} (its tasks: {known}; or one target: {nets})"
         )
     return tuple(t for t in TRANSFER if t[0] in tasks or _target_name(t) in tasks)
 
