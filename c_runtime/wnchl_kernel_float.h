@@ -137,11 +137,17 @@
 #endif
 
 /* WNCHL_PRE_BY_SLOT 1: the pre sums are formed slot by slot, each window row read in
- * order and its 4 sums kept in registers, instead of all 4·M_w + 4 sums being updated
+ * order and its 2 sums kept in registers, instead of all 2·M_w + 6 sums being updated
  * for every pre neuron while M_w rows are read with a stride of N (which stops fitting
- * in L1 as M_w grows: 1.8x faster at M_w = 128 on the host). */
+ * in L1 as M_w grows: 1.8x faster at M_w = 128 on the host). From M_w = 3: below, all
+ * the sums fit in registers and the neuron-by-neuron loop takes fewer instructions
+ * (host, callgrind: 27.1 k vs 28.3 k at M_w = 2, 50.9 k vs 40.2 k at M_w = 3). */
 #ifndef WNCHL_PRE_BY_SLOT
-#define WNCHL_PRE_BY_SLOT WNCHL_VECTOR_CPU
+#if WNCHL_VECTOR_CPU && defined(WNCHL_MW) && WNCHL_MW >= 3
+#define WNCHL_PRE_BY_SLOT 1
+#else
+#define WNCHL_PRE_BY_SLOT 0
+#endif
 #endif
 
 /* WNCHL_POST_BLOCK B > 0: the post neurons are taken B at a time with the slots inside,
@@ -215,34 +221,43 @@ WNCHL_INLINE WNCHL_REAL wnchl_window_count(const WNCHL_STATE *s)
     return (WNCHL_REAL)s->filled;
 }
 
+/* 2 z_h of post neuron h from the pre sums, its C sum over the slots
+ * zc = Σ_k q_k (S_C^k + η_h T_C^k) and its window sum qsum = Σ_k q_k; one order for
+ * every loop layout. */
+WNCHL_INLINE WNCHL_REAL wnchl_post_z(const WNCHL_REAL *sum, WNCHL_REAL kr, WNCHL_INDEX h,
+    WNCHL_REAL zc, WNCHL_REAL qsum)
+{
+    const WNCHL_REAL e = WNCHL_ETA(h);
+    WNCHL_REAL z = kr * WNCHL_RD(WNCHL_D, h) * (sum[2] + e * sum[3]);
+    z += sum[4] + e * sum[5];
+    z += WNCHL_RD(WNCHL_C, h) * zc;
+    z += WNCHL_RD(WNCHL_B, h - WNCHL_N_IN) * qsum * (sum[0] + e * sum[1]);
+    return z;
+}
+
 #if WNCHL_POST_BLOCK > 0
 /* The post neurons [h0, h0 + nb) of the low-rank forward (nb <= WNCHL_POST_BLOCK): the
  * same sums as the neuron-by-neuron loop of wnchl_forward, in the same order. */
 WNCHL_INLINE void wnchl_post_block(WNCHL_STATE *s, const WNCHL_REAL *sum, WNCHL_REAL kr,
     WNCHL_INDEX h0, WNCHL_INDEX nb)
 {
-    WNCHL_REAL z[WNCHL_POST_BLOCK], qsum[WNCHL_POST_BLOCK];
+    WNCHL_REAL zc[WNCHL_POST_BLOCK], qsum[WNCHL_POST_BLOCK];
     WNCHL_INDEX j, k;
     for (j = 0u; j < nb; ++j) {
-        const WNCHL_INDEX h = h0 + j;
-        z[j] = kr * WNCHL_RD(WNCHL_D, h) * (sum[2] + WNCHL_ETA(h) * sum[3]);
+        zc[j] = WNCHL_R(0.0);
         qsum[j] = WNCHL_R(0.0);
     }
     for (k = 0u; k < WNCHL_MW; ++k) {
         const WNCHL_ACT *const row = s->window[k] + h0;
         for (j = 0u; j < nb; ++j) {
-            const WNCHL_INDEX h = h0 + j;
-            const WNCHL_REAL e = WNCHL_ETA(h);
             const WNCHL_REAL q = WNCHL_LD(row[j]);
-            z[j] += sum[4u + 4u * k] + e * sum[5u + 4u * k]
-                + WNCHL_RD(WNCHL_C, h) * q * (sum[6u + 4u * k] + e * sum[7u + 4u * k]);
+            zc[j] += q * (sum[6u + 2u * k] + WNCHL_ETA(h0 + j) * sum[7u + 2u * k]);
             qsum[j] += q;
         }
     }
     for (j = 0u; j < nb; ++j) {
         const WNCHL_INDEX h = h0 + j;
-        const WNCHL_REAL zh = z[j]
-            + WNCHL_RD(WNCHL_B, h - WNCHL_N_IN) * qsum[j] * (sum[0] + WNCHL_ETA(h) * sum[1]);
+        const WNCHL_REAL zh = wnchl_post_z(sum, kr, h, zc[j], qsum[j]);
 #if WNCHL_TANH_PASS
         s->act[h] = WNCHL_R(0.5) * zh;
 #else
@@ -252,77 +267,115 @@ WNCHL_INLINE void wnchl_post_block(WNCHL_STATE *s, const WNCHL_REAL *sum, WNCHL_
 }
 #endif
 
+/* The pre sums of one layer, sum[0..5] = S_1, T_1, S_D, T_D, S_A, T_A and
+ * sum[6+2k], sum[7+2k] = S_C^k, T_C^k. The A terms do not depend on the post neuron's
+ * window, so their M_w slot sums collapse into one over P̄ (the window's column sums,
+ * added in slot order), as in wnchl.models.wnchl: 2·M_w + 6 sums, and the post loop does
+ * half the work per slot. */
+#define WNCHL_NSUM (2u * WNCHL_MW + 6u)
+#if WNCHL_PRE_BY_SLOT
+/* Slot by slot: P̄ and the six sums in chunks of WNCHL_PRE_CHUNK pre neurons (each window
+ * row read in order), then each slot's two C sums kept in registers. */
+#define WNCHL_PRE_CHUNK 32u
+WNCHL_INLINE void wnchl_pre_sums(
+    const WNCHL_STATE *s, WNCHL_REAL *WNCHL_RESTRICT sum, WNCHL_INDEX pre, WNCHL_INDEX n_in)
+{
+    const WNCHL_ACT *const a = s->act;
+    WNCHL_REAL pb[WNCHL_PRE_CHUNK];
+    WNCHL_INDEX i, c, k;
+    for (k = 0u; k < 6u; ++k) {
+        sum[k] = WNCHL_R(0.0);
+    }
+    for (i = 0u; i < n_in; i += WNCHL_PRE_CHUNK) {
+        const WNCHL_INDEX nb = n_in - i < WNCHL_PRE_CHUNK ? n_in - i : WNCHL_PRE_CHUNK;
+        const WNCHL_INDEX g0 = pre + i;
+        for (c = 0u; c < nb; ++c) {
+            pb[c] = WNCHL_LD(s->window[0][g0 + c]);
+        }
+        for (k = 1u; k < WNCHL_MW; ++k) {
+            const WNCHL_ACT *const row = s->window[k] + g0;
+            for (c = 0u; c < nb; ++c) {
+                pb[c] += WNCHL_LD(row[c]);
+            }
+        }
+        for (c = 0u; c < nb; ++c) {
+            const WNCHL_INDEX g = g0 + c;
+            const WNCHL_REAL x = WNCHL_LD(a[g]);
+            const WNCHL_REAL e = WNCHL_ETA(g);
+            const WNCHL_REAL dx = WNCHL_RD(WNCHL_D, g) * x;
+            const WNCHL_REAL apx = WNCHL_RD(WNCHL_A, g) * (pb[c] * x);
+            sum[0] += e * x;
+            sum[1] += x;
+            sum[2] += e * dx;
+            sum[3] += dx;
+            sum[4] += e * apx;
+            sum[5] += apx;
+        }
+    }
+    for (k = 0u; k < WNCHL_MW; ++k) {
+        const WNCHL_ACT *const row = s->window[k];
+        WNCHL_REAL sc = WNCHL_R(0.0), tc = WNCHL_R(0.0);
+        for (i = 0u; i < n_in; ++i) {
+            const WNCHL_INDEX g = pre + i;
+            const WNCHL_REAL cpx = WNCHL_LD(row[g]) * (WNCHL_RD(WNCHL_C, g) * WNCHL_LD(a[g]));
+            sc += WNCHL_ETA(g) * cpx;
+            tc += cpx;
+        }
+        sum[6u + 2u * k] = sc;
+        sum[7u + 2u * k] = tc;
+    }
+}
+#else
+/* Neuron by neuron: every sum updated for each pre neuron (all in registers when M_w is
+ * small, as on the microcontrollers). */
+WNCHL_INLINE void wnchl_pre_sums(
+    const WNCHL_STATE *s, WNCHL_REAL *WNCHL_RESTRICT sum, WNCHL_INDEX pre, WNCHL_INDEX n_in)
+{
+    const WNCHL_ACT *const a = s->act;
+    WNCHL_INDEX i, k;
+    for (k = 0u; k < WNCHL_NSUM; ++k) {
+        sum[k] = WNCHL_R(0.0);
+    }
+    for (i = 0u; i < n_in; ++i) {
+        const WNCHL_INDEX g = pre + i;
+        const WNCHL_REAL x = WNCHL_LD(a[g]);
+        const WNCHL_REAL e = WNCHL_ETA(g);
+        const WNCHL_REAL cx = WNCHL_RD(WNCHL_C, g) * x; /* once for every slot */
+        const WNCHL_REAL dx = WNCHL_RD(WNCHL_D, g) * x;
+        WNCHL_REAL pb = WNCHL_LD(s->window[0][g]);
+        WNCHL_REAL apx;
+        for (k = 1u; k < WNCHL_MW; ++k) {
+            pb += WNCHL_LD(s->window[k][g]);
+        }
+        apx = WNCHL_RD(WNCHL_A, g) * (pb * x);
+        sum[0] += e * x;
+        sum[1] += x;
+        sum[2] += e * dx;
+        sum[3] += dx;
+        sum[4] += e * apx;
+        sum[5] += apx;
+        for (k = 0u; k < WNCHL_MW; ++k) {
+            const WNCHL_REAL cpx = WNCHL_LD(s->window[k][g]) * cx;
+            sum[6u + 2u * k] += e * cpx;
+            sum[7u + 2u * k] += cpx;
+        }
+    }
+}
+#endif
+
 /* Low-rank identity (docs/models.md): O(M_w (n_in + n_out)) work, no weight is ever
- * formed. sum[0..3] = S_1, T_1, S_D, T_D; sum[4+4k..7+4k] = S_A^k, T_A^k, S_C^k, T_C^k.
- * Slots not yet filled hold zeros and add nothing, except to the D term, which counts
- * K = kr: so every loop runs over all M_w slots with a constant bound (unrolled). */
+ * formed. Slots not yet filled hold zeros and add nothing, except to the D term, which
+ * counts K = kr: so every loop runs over all M_w slots with a constant bound (unrolled). */
 WNCHL_INLINE void wnchl_forward(
     WNCHL_STATE *s, WNCHL_INDEX pre, WNCHL_INDEX n_in, WNCHL_INDEX n_out)
 {
     const WNCHL_REAL kr = wnchl_window_count(s);
     WNCHL_ACT *const a = s->act;
     const WNCHL_INDEX post = pre + n_in;
-    WNCHL_REAL sum[4u * WNCHL_MW + 4u];
-    WNCHL_INDEX i, j, k;
-#if WNCHL_PRE_BY_SLOT
-    for (k = 0u; k < 4u; ++k) {
-        sum[k] = WNCHL_R(0.0);
-    }
-    for (i = 0u; i < n_in; ++i) {
-        const WNCHL_INDEX g = pre + i;
-        const WNCHL_REAL x = WNCHL_LD(a[g]);
-        const WNCHL_REAL e = WNCHL_ETA(g);
-        const WNCHL_REAL dx = WNCHL_RD(WNCHL_D, g) * x;
-        sum[0] += e * x;
-        sum[1] += x;
-        sum[2] += e * dx;
-        sum[3] += dx;
-    }
-    for (k = 0u; k < WNCHL_MW; ++k) {
-        const WNCHL_ACT *const row = s->window[k];
-        WNCHL_REAL sa = WNCHL_R(0.0), ta = WNCHL_R(0.0), sc = WNCHL_R(0.0), tc = WNCHL_R(0.0);
-        for (i = 0u; i < n_in; ++i) {
-            const WNCHL_INDEX g = pre + i;
-            const WNCHL_REAL e = WNCHL_ETA(g);
-            const WNCHL_REAL px = WNCHL_LD(row[g]) * WNCHL_LD(a[g]);
-            const WNCHL_REAL apx = WNCHL_RD(WNCHL_A, g) * px;
-            const WNCHL_REAL cpx = WNCHL_RD(WNCHL_C, g) * px;
-            sa += e * apx;
-            ta += apx;
-            sc += e * cpx;
-            tc += cpx;
-        }
-        sum[4u + 4u * k] = sa;
-        sum[5u + 4u * k] = ta;
-        sum[6u + 4u * k] = sc;
-        sum[7u + 4u * k] = tc;
-    }
-#else
-    for (k = 0u; k < 4u * WNCHL_MW + 4u; ++k) {
-        sum[k] = WNCHL_R(0.0);
-    }
-    for (i = 0u; i < n_in; ++i) {
-        const WNCHL_INDEX g = pre + i;
-        const WNCHL_REAL x = WNCHL_LD(a[g]);
-        const WNCHL_REAL e = WNCHL_ETA(g);
-        const WNCHL_REAL ai = WNCHL_RD(WNCHL_A, g);
-        const WNCHL_REAL ci = WNCHL_RD(WNCHL_C, g);
-        const WNCHL_REAL dx = WNCHL_RD(WNCHL_D, g) * x;
-        sum[0] += e * x;
-        sum[1] += x;
-        sum[2] += e * dx;
-        sum[3] += dx;
-        for (k = 0u; k < WNCHL_MW; ++k) {
-            const WNCHL_REAL px = WNCHL_LD(s->window[k][g]) * x;
-            const WNCHL_REAL apx = ai * px;
-            const WNCHL_REAL cpx = ci * px;
-            sum[4u + 4u * k] += e * apx;
-            sum[5u + 4u * k] += apx;
-            sum[6u + 4u * k] += e * cpx;
-            sum[7u + 4u * k] += cpx;
-        }
-    }
-#endif
+    WNCHL_REAL sum[WNCHL_NSUM];
+    WNCHL_INDEX j;
+    (void)a; /* read by the neuron-by-neuron loop and the tanh pass only */
+    wnchl_pre_sums(s, sum, pre, n_in);
     /* a[h] is not read again in this layer (the pre sums are complete), so it can take
      * the pre-activation, or at once the activation (rounded for Q7 / Q15). */
 #if WNCHL_POST_BLOCK > 0
@@ -336,16 +389,14 @@ WNCHL_INLINE void wnchl_forward(
     for (j = 0u; j < n_out; ++j) {
         const WNCHL_INDEX h = post + j;
         const WNCHL_REAL e = WNCHL_ETA(h);
-        const WNCHL_REAL ch = WNCHL_RD(WNCHL_C, h);
-        WNCHL_REAL z = kr * WNCHL_RD(WNCHL_D, h) * (sum[2] + e * sum[3]);
-        WNCHL_REAL qsum = WNCHL_R(0.0);
+        WNCHL_REAL zc = WNCHL_R(0.0), qsum = WNCHL_R(0.0), z;
+        WNCHL_INDEX k;
         for (k = 0u; k < WNCHL_MW; ++k) {
             const WNCHL_REAL q = WNCHL_LD(s->window[k][h]);
-            z += sum[4u + 4u * k] + e * sum[5u + 4u * k]
-                + ch * q * (sum[6u + 4u * k] + e * sum[7u + 4u * k]);
+            zc += q * (sum[6u + 2u * k] + e * sum[7u + 2u * k]);
             qsum += q;
         }
-        z += WNCHL_RD(WNCHL_B, h - WNCHL_N_IN) * qsum * (sum[0] + e * sum[1]);
+        z = wnchl_post_z(sum, kr, h, zc, qsum);
 #if WNCHL_TANH_PASS
         a[h] = WNCHL_R(0.5) * z;
 #else

@@ -197,7 +197,7 @@ def layout(m: CModel) -> Layout:
         rule_values += w  # W⁰ is a constant table too
     if m.model == "wnchl":
         mw = int(m.mw or 0)
-        return Layout(n, w, rule_values, mw * n + n, 2, mw * n, n, 0, 4 * mw + 4, eta_uniform)
+        return Layout(n, w, rule_values, mw * n + n, 2, mw * n, n, 0, 2 * mw + 6, eta_uniform)
     return Layout(n, w, rule_values, w + n, 0, 0, n, w, 0, eta_uniform)
 
 

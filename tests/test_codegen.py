@@ -166,6 +166,7 @@ SWITCHES = [
     ("wnchl", "WNCHL_TANH_PASS", 1, (7, 10, 5, 3), 3),
     ("wnchl", "WNCHL_PRE_BY_SLOT", 1, (7, 10, 5, 3), 3),
     ("wnchl", "WNCHL_POST_BLOCK", 16, (6, 37, 16, 3), 20),  # full blocks and a tail
+    ("wnchl", "WNCHL_TANH_PASS", 1, (6, 37, 16, 3), 20),  # with the post blocks
 ]
 
 
