@@ -312,7 +312,42 @@ WNCHL_INLINE void wnchl_pre_sums(
             sum[5] += apx;
         }
     }
-    for (k = 0u; k < WNCHL_MW; ++k) {
+    /* Four slots per pass: 8 independent chains instead of 2 (each sum still adds its
+     * terms in the order of i), and C·x formed once for the four. */
+#if WNCHL_MW >= 4
+    for (k = 0u; k < WNCHL_MW - WNCHL_MW % 4u; k += 4u) {
+        const WNCHL_ACT *const r0 = s->window[k], *const r1 = s->window[k + 1u];
+        const WNCHL_ACT *const r2 = s->window[k + 2u], *const r3 = s->window[k + 3u];
+        WNCHL_REAL sc0 = WNCHL_R(0.0), sc1 = WNCHL_R(0.0), sc2 = WNCHL_R(0.0);
+        WNCHL_REAL sc3 = WNCHL_R(0.0), tc0 = WNCHL_R(0.0), tc1 = WNCHL_R(0.0);
+        WNCHL_REAL tc2 = WNCHL_R(0.0), tc3 = WNCHL_R(0.0);
+        for (i = 0u; i < n_in; ++i) {
+            const WNCHL_INDEX g = pre + i;
+            const WNCHL_REAL e = WNCHL_ETA(g);
+            const WNCHL_REAL cx = WNCHL_RD(WNCHL_C, g) * WNCHL_LD(a[g]);
+            const WNCHL_REAL c0 = WNCHL_LD(r0[g]) * cx, c1 = WNCHL_LD(r1[g]) * cx;
+            const WNCHL_REAL c2 = WNCHL_LD(r2[g]) * cx, c3 = WNCHL_LD(r3[g]) * cx;
+            sc0 += e * c0;
+            tc0 += c0;
+            sc1 += e * c1;
+            tc1 += c1;
+            sc2 += e * c2;
+            tc2 += c2;
+            sc3 += e * c3;
+            tc3 += c3;
+        }
+        sum[6u + 2u * k] = sc0;
+        sum[7u + 2u * k] = tc0;
+        sum[8u + 2u * k] = sc1;
+        sum[9u + 2u * k] = tc1;
+        sum[10u + 2u * k] = sc2;
+        sum[11u + 2u * k] = tc2;
+        sum[12u + 2u * k] = sc3;
+        sum[13u + 2u * k] = tc3;
+    }
+#endif
+#if WNCHL_MW % 4u != 0
+    for (k = WNCHL_MW - WNCHL_MW % 4u; k < WNCHL_MW; ++k) {
         const WNCHL_ACT *const row = s->window[k];
         WNCHL_REAL sc = WNCHL_R(0.0), tc = WNCHL_R(0.0);
         for (i = 0u; i < n_in; ++i) {
@@ -324,6 +359,7 @@ WNCHL_INLINE void wnchl_pre_sums(
         sum[6u + 2u * k] = sc;
         sum[7u + 2u * k] = tc;
     }
+#endif
 }
 #else
 /* Neuron by neuron: every sum updated for each pre neuron (all in registers when M_w is

@@ -164,7 +164,7 @@ SWITCHES = [
     ("nchl", "WNCHL_JAM", 1, (7, 10, 5, 3), None),
     ("hl", "WNCHL_JAM", 1, (7, 10, 5, 3), None),
     ("wnchl", "WNCHL_TANH_PASS", 1, (7, 10, 5, 3), 3),
-    ("wnchl", "WNCHL_PRE_BY_SLOT", 1, (7, 10, 5, 3), 3),
+    ("wnchl", "WNCHL_PRE_BY_SLOT", 1, (7, 10, 5, 3), 6),  # a block of 4 slots and 2 more
     ("wnchl", "WNCHL_POST_BLOCK", 16, (6, 37, 16, 3), 20),  # full blocks and a tail
     ("wnchl", "WNCHL_TANH_PASS", 1, (6, 37, 16, 3), 20),  # with the post blocks
 ]
