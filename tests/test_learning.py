@@ -231,5 +231,8 @@ def test_transfer_tasks_keeps_only_those_targets(tmp_path: Path, capsys) -> None
     assert runs == ["runs/ant-high/wnchl2/es1/seed0"]
     assert main([*args, "--tasks", "ant-high/wnchl4"]) == 2
     assert "transfer has no task ant-high/wnchl4" in capsys.readouterr().err
+    rq2 = [*ARGS, "--stage", "rq2", "--tasks", "ant-high/wnchl2", "--out", str(out)]
+    assert main(rq2) == 2
+    assert "not task/net" in capsys.readouterr().err
     screen = [*ARGS, "--stage", "screen", "--tasks", "ant-medium", "--out", str(out)]
     assert main(screen) == 2

@@ -107,6 +107,8 @@ def _run_learning(args: argparse.Namespace) -> int:
     tasks = [t.strip() for t in args.tasks.split(",") if t.strip()] if args.tasks else None
     if tasks and args.stage not in ("transfer", "rq2"):
         raise WnchlError("learning: --tasks chooses transfer targets (--stage transfer) or rq2's")
+    if tasks and args.stage == "rq2" and any("/" in t for t in tasks):
+        raise WnchlError("rq2: --tasks takes tasks (ant-medium, ant-high), not task/net")
     if args.stage is None:
         raise WnchlError(f"learning needs --stage ({', '.join(learning.STAGES)}, rq2)")
     name = args.budget or "study"
