@@ -98,6 +98,8 @@ def test_verify_catches_a_wrong_export(monkeypatch, dtype):
     rep = verify(toy_policy("wnchl"), dtype=dtype)
     assert not rep.passed
     assert "lockstep" in rep.failures[0]
+    one = rep.episodes[0].float64_synced_max_abs  # from Python's state, one step: off too
+    assert one is not None and one > 1e-8  # the bound is 1e-9
     if dtype == "float64":
         assert rep.episodes[0].chaotic is False  # the toy system is not chaotic: a real failure
 
@@ -285,6 +287,26 @@ def test_a_chaotic_trained_controller_is_not_failed_by_one_lucky_draw():
     assert any(_ratio(e) > 2 for e in rep_wn.episodes), (
         "the case that a 'no worse than numpy' rule would fail is no longer exercised"
     )
+
+
+def test_float64_drift_beyond_the_floor_is_judged_one_step_at_a_time():
+    """zoo:vsr-biped-high-nchl in float64: its free-running C drifts 9.7e-9 from Python
+    over the 3600 steps, 44x the floor of the reordered Python models (2.2e-10; a naive
+    loop implementation drifts 3.0e-10), although from Python's state the C's step
+    agrees to 2e-12. The floor's reorderings change sums, not the update's arithmetic,
+    and the weights (1e3) amplify a one-ulp difference in an update on one trajectory
+    and not the next (this policy's float32 closed loop: 1.8e-10). Set to Python's
+    state each step, the C must agree to 1e-9; a wrong export does not (the sabotage
+    test above fails on both figures)."""
+    from wnchl import zoo
+
+    pol = wnchl.load_policy(zoo.path_of("vsr-biped-high-nchl"))
+    rep = verify(pol, episodes=1, dtype="float64", name="zoo_biped")
+    assert rep.passed, rep.to_text()
+    e = rep.episodes[0]
+    assert e.lockstep_max_abs > max(1e-9, 4 * e.lockstep_floor_max_abs)  # the drift case
+    assert e.float64_synced_max_abs is not None and e.float64_synced_max_abs <= 1e-9
+    assert any("free-running drift" in n for n in rep.notes)
 
 
 def _ratio(e) -> float:

@@ -100,6 +100,13 @@ class EpisodeCheck:
     float64_lockstep_max_abs (float32 only): the same export in float64 vs Python
     float64, free running, gated at 1e-9: the float32 check alone compares C with C,
     so this pins the semantics.
+    float64_synced_max_abs: a float64 C set to Python float64's state at every step and
+    advanced by one C step (its update), vs Python's next step (its forward pass on that
+    update): the float64 error of one update and one forward pass, free of drift. A
+    trained plastic policy's weights (1e3 and more) can amplify a rounding difference
+    until the free-running drift leaves its floor on one trajectory and not on the next
+    (the floor's reorderings change sums, not the update's arithmetic); the float64 bound
+    is then met by this figure instead (<= 1e-9: the same function, step by step).
     closed_loop_matched_steps: closed-loop steps whose observation equals Python's
     closed-loop observation to 1e-6 (a chaotic simulator diverges after some steps).
     lockstep_floor_max_abs: the largest drift from Python float64 of the same model with
@@ -127,6 +134,7 @@ class EpisodeCheck:
     fitness_perturbed_python: float | None
     nonfinite_obs: int
     lockstep_floor_max_abs: float | None = None  # Python vs Python reordered (float64 floor)
+    float64_synced_max_abs: float | None = None  # float64, one step on from Python's state
     lockstep_unequal_values: int = 0  # action values whose bits differ (fixed: must be 0)
     nonfinite_obs_python: int = 0
 
@@ -176,6 +184,8 @@ class VerifyReport:
                 )
             if e.lockstep_floor_max_abs is not None:
                 extra += f"; rounding floor {e.lockstep_floor_max_abs:.2e}"
+            if e.float64_synced_max_abs is not None:
+                extra += f"; float64 one step on from Python's {e.float64_synced_max_abs:.2e}"
             if self.arithmetic == "fixed":
                 extra += f"; {e.lockstep_unequal_values} action value(s) not bit-identical"
             lines.append(
@@ -228,19 +238,22 @@ class _Lockstep:
         ref: Controller | None = None,
         c_ref: CController | None = None,
         alts: list[Controller] | None = None,
+        c_sync64: CController | None = None,
     ) -> None:
         self.py, self.c, self.c_sync, self.c_exact, self.ref = py, c, c_sync, c_exact, ref
+        self.c_sync64 = c_sync64  # float64 C set to the float64 Python's state each step
         self.c_ref = c_ref  # float64 C, free running beside ref: the semantics check
         self.alts = alts or []  # float64 Python, sums in other orders: the rounding floor
         self.n_in, self.n_out = py.n_in, py.n_out
 
     def reset(self) -> None:
-        for ctrl in (self.py, self.c, self.c_sync, self.c_exact, self.ref, self.c_ref, *self.alts):
+        ctrls = (self.py, self.c, self.c_sync, self.c_exact, self.ref, self.c_ref, self.c_sync64)
+        for ctrl in (*ctrls, *self.alts):
             if ctrl is not None:
                 ctrl.reset()
         self.max_abs = self.sync_abs = self.numpy_abs = self.floor_abs = self.ref_abs = 0.0
-        self.alt_abs = 0.0
-        self.synced = False
+        self.alt_abs = self.sync64_abs = 0.0
+        self.synced = self.synced64 = False
         self.nonfinite = self.nonfinite_py = self.unequal = 0
 
     def step(self, obs: np.ndarray) -> np.ndarray:
@@ -252,6 +265,15 @@ class _Lockstep:
                 sync.load_state(*state)
                 exact_c.load_state(*state)
                 self.synced = True
+        py64 = self.py if self.ref is None else self.ref  # the float64 Python controller
+        state64 = python_plastic_state(py64) if self.c_sync64 is not None else None
+        a_sync64 = None
+        if state64 is not None and self.c_sync64 is not None:
+            # Its state: Python's at the previous step, advanced by one C step (so the C's
+            # update is checked too, not only its forward pass); then Python's again.
+            a_sync64 = self.c_sync64.step(obs)
+            self.c_sync64.load_state(*state64)
+            self.c_sync64.step(obs)
         a_py = self.py.step(obs)
         a_c = self.c.step(obs)
         self.max_abs = max(self.max_abs, max_abs_diff(a_py, a_c))
@@ -272,6 +294,9 @@ class _Lockstep:
                 self.ref_abs = max(self.ref_abs, max_abs_diff(a_ref, self.c_ref.step(obs)))
         for alt in self.alts:  # float64, beside Python float64 (py, or ref for float32)
             self.alt_abs = max(self.alt_abs, max_abs_diff(a_ref, alt.step(obs)))
+        if a_sync64 is not None:
+            self.sync64_abs = max(self.sync64_abs, max_abs_diff(a_ref, a_sync64))
+            self.synced64 = True
         return np.asarray(a_py, dtype=np.float64)
 
 
@@ -373,6 +398,7 @@ def verify(
                 ref=policy.controller(dtype=np.float64) if is32 else None,
                 c_ref=exact.controller() if exact is not None else None,
                 alts=None if fixed else floor_controllers(policy, np.float64),
+                c_sync64=None if fixed else (exact or lib).controller(),
             )
             r_py = run_episode(
                 Ticking(lock, progress),
@@ -432,6 +458,7 @@ def verify(
                     lockstep_floor_max_abs=None if fixed else lock.alt_abs,
                     lockstep_unequal_values=lock.unequal,
                     nonfinite_obs_python=lock.nonfinite_py,
+                    float64_synced_max_abs=lock.sync64_abs if lock.synced64 else None,
                 )
             )
     finally:
@@ -447,11 +474,16 @@ def verify(
         tol_lock = max(ACTION_ABS["float64"], LOCKSTEP_FLOOR_FACTOR * _given(floor))
         gated = max(c.lockstep_max_abs for c in checks)
         if not gated <= tol_lock:
-            failures.append(
-                f"lockstep max|Δa| {gated:.3e} > {tol_lock:.3g} (the larger of "
-                f"{ACTION_ABS['float64']:g} and {LOCKSTEP_FLOOR_FACTOR:g} x the rounding "
-                f"floor {floor:.3g})"
-            )
+            one = _synced64(checks)
+            if one is not None and one <= ACTION_ABS["float64"]:
+                notes.append(_drift_note("lockstep", gated, tol_lock, one))
+                gated, tol_lock = one, ACTION_ABS["float64"]
+            else:
+                failures.append(
+                    f"lockstep max|Δa| {gated:.3e} > {tol_lock:.3g} (the larger of "
+                    f"{ACTION_ABS['float64']:g} and {LOCKSTEP_FLOOR_FACTOR:g} x the rounding "
+                    f"floor {floor:.3g}){_synced_clause(one)}"
+                )
     verdict, tost_p = _judge_closed_loop(checks, tol_fit, fixed, failures, notes)
     return VerifyReport(
         task=task_obj.name,
@@ -518,11 +550,34 @@ def _judge_float32_lockstep(
     sem = max(_given(c.float64_lockstep_max_abs) for c in checks)
     tol64 = max(ACTION_ABS["float64"], LOCKSTEP_FLOOR_FACTOR * floor64)
     if not sem <= tol64:
-        failures.append(
-            f"float64 build of the same export: lockstep {sem:.3e} > {tol64:.3g} "
-            f"(rounding floor {floor64:.3g})"
-        )
+        one = _synced64(checks)
+        if one is not None and one <= ACTION_ABS["float64"]:
+            notes.append(_drift_note("float64 build", sem, tol64, one))
+        else:
+            failures.append(
+                f"float64 build of the same export: lockstep {sem:.3e} > {tol64:.3g} "
+                f"(rounding floor {floor64:.3g}){_synced_clause(one)}"
+            )
     return gated, tol_lock
+
+
+def _synced64(checks: list[EpisodeCheck]) -> float | None:
+    """The largest float64 one-step error from Python's state, if every episode has it."""
+    if not all(c.float64_synced_max_abs is not None for c in checks):
+        return None
+    return max(_given(c.float64_synced_max_abs) for c in checks)
+
+
+def _synced_clause(one: float | None) -> str:
+    return "" if one is None else f"; one step on from Python's state: {one:.3e}"
+
+
+def _drift_note(what: str, drift: float, tol: float, one: float) -> str:
+    return (
+        f"{what}: free-running drift {drift:.2e} > {tol:.3g}, but one step on from "
+        f"Python's state (an update and a forward pass) agrees to {one:.2e} "
+        f"(<= {ACTION_ABS['float64']:g}): the policy's weights amplify rounding differences"
+    )
 
 
 def _judge_closed_loop(
