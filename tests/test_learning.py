@@ -236,3 +236,14 @@ def test_transfer_tasks_keeps_only_those_targets(tmp_path: Path, capsys) -> None
     assert "not task/net" in capsys.readouterr().err
     screen = [*ARGS, "--stage", "screen", "--tasks", "ant-medium", "--out", str(out)]
     assert main(screen) == 2
+
+
+def test_a_tied_mark_does_not_replace_the_best_tested_one() -> None:
+    from wnchl.experiments.marks import is_new_best
+
+    scores = {1000: {"mean": 5.0}, 2000: {"mean": 9.0}}
+    assert is_new_best(2000, scores)
+    scores[3000] = {"mean": 9.0}  # the same elite, scored again
+    assert not is_new_best(3000, scores)
+    scores[4000] = {"mean": 9.5}
+    assert is_new_best(4000, scores) and not is_new_best(1000, scores)

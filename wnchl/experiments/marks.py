@@ -78,6 +78,14 @@ def heldout_task(name: str, task_kwargs: dict[str, Any], test: HeldOut) -> tuple
     return make_task(name, **task_kwargs), heldout_seeds(test.episodes)
 
 
+def is_new_best(mark: int, scores: dict[int, dict[str, Any]]) -> bool:
+    """Whether ``mark``'s test mean beats every other mark's. Ties keep the earlier mark
+    (ES1's elite often stands unchanged from mark to mark): its evaluations are the ones
+    it took to find that solution."""
+    mean = scores[mark]["mean"]
+    return all(mean > r["mean"] for m, r in scores.items() if m != mark)
+
+
 def read_scores(run_dir: Path) -> dict[int, dict[str, Any]]:
     """The run's test records by mark (a torn last line, from a kill, is ignored)."""
     path = Path(run_dir) / SCORES
@@ -238,7 +246,7 @@ def advance(
         }
         tested = dataclasses.replace(policy, meta={**meta, "mark": int(mark)})
         tested.save(run_dir / RECOMMENDED)
-        if all(rec["mean"] >= r["mean"] for m, r in scores.items()):
+        if is_new_best(int(mark), scores):
             tested.save(run_dir / BEST_TESTED)
         if int(mark) in keep:
             tested.save(mark_policy_path(run_dir, mark))
