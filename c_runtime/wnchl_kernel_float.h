@@ -273,6 +273,21 @@ WNCHL_INLINE void wnchl_post_block(WNCHL_STATE *s, const WNCHL_REAL *sum, WNCHL_
  * added in slot order), as in wnchl.models.wnchl: 2·M_w + 6 sums, and the post loop does
  * half the work per slot. */
 #define WNCHL_NSUM (2u * WNCHL_MW + 6u)
+
+/* Pre neuron g's terms of the six sums that have no slot (activation x, η e, window
+ * column sum pb): one expression for both loop layouts, so both give the same bits. */
+WNCHL_INLINE void wnchl_pre6(
+    WNCHL_REAL *sum, WNCHL_INDEX g, WNCHL_REAL x, WNCHL_REAL e, WNCHL_REAL pb)
+{
+    const WNCHL_REAL dx = WNCHL_RD(WNCHL_D, g) * x;
+    const WNCHL_REAL apx = WNCHL_RD(WNCHL_A, g) * (pb * x);
+    sum[0] += e * x;
+    sum[1] += x;
+    sum[2] += e * dx;
+    sum[3] += dx;
+    sum[4] += e * apx;
+    sum[5] += apx;
+}
 #if WNCHL_PRE_BY_SLOT
 /* Slot by slot: P̄ and the six sums in chunks of WNCHL_PRE_CHUNK pre neurons (each window
  * row read in order), then each slot's two C sums kept in registers. */
@@ -300,16 +315,7 @@ WNCHL_INLINE void wnchl_pre_sums(
         }
         for (c = 0u; c < nb; ++c) {
             const WNCHL_INDEX g = g0 + c;
-            const WNCHL_REAL x = WNCHL_LD(a[g]);
-            const WNCHL_REAL e = WNCHL_ETA(g);
-            const WNCHL_REAL dx = WNCHL_RD(WNCHL_D, g) * x;
-            const WNCHL_REAL apx = WNCHL_RD(WNCHL_A, g) * (pb[c] * x);
-            sum[0] += e * x;
-            sum[1] += x;
-            sum[2] += e * dx;
-            sum[3] += dx;
-            sum[4] += e * apx;
-            sum[5] += apx;
+            wnchl_pre6(sum, g, WNCHL_LD(a[g]), WNCHL_ETA(g), pb[c]);
         }
     }
     /* Four slots per pass: 8 independent chains instead of 2 (each sum still adds its
@@ -377,19 +383,11 @@ WNCHL_INLINE void wnchl_pre_sums(
         const WNCHL_REAL x = WNCHL_LD(a[g]);
         const WNCHL_REAL e = WNCHL_ETA(g);
         const WNCHL_REAL cx = WNCHL_RD(WNCHL_C, g) * x; /* once for every slot */
-        const WNCHL_REAL dx = WNCHL_RD(WNCHL_D, g) * x;
         WNCHL_REAL pb = WNCHL_LD(s->window[0][g]);
-        WNCHL_REAL apx;
         for (k = 1u; k < WNCHL_MW; ++k) {
             pb += WNCHL_LD(s->window[k][g]);
         }
-        apx = WNCHL_RD(WNCHL_A, g) * (pb * x);
-        sum[0] += e * x;
-        sum[1] += x;
-        sum[2] += e * dx;
-        sum[3] += dx;
-        sum[4] += e * apx;
-        sum[5] += apx;
+        wnchl_pre6(sum, g, x, e, pb);
         for (k = 0u; k < WNCHL_MW; ++k) {
             const WNCHL_REAL cpx = WNCHL_LD(s->window[k][g]) * cx;
             sum[6u + 2u * k] += e * cpx;
