@@ -90,13 +90,16 @@ def test_zoo_add_list_json_and_zoo_names_as_policy_paths(
     out = tmp_path / "c"
     assert main(["export", "zoo:ant-medium-wnchl2", "--out", str(out)]) == 0
     assert any(out.iterdir())
-    # Replacing an entry keeps one of that name; unknown names are one-line errors.
+    # Replacing an entry keeps one of that name, in its place; unknown names are
+    # one-line errors.
+    assert main(["zoo", "add", "ant-medium-wnchl2b", str(run), "--fresh", "0"]) == 0
     assert main(["zoo", "add", "ant-medium-wnchl2", str(run), "--fresh", "0"]) == 0
-    assert zoo.names() == ["ant-medium-wnchl2"]
+    assert zoo.names() == ["ant-medium-wnchl2", "ant-medium-wnchl2b"]
     capsys.readouterr()
     assert main(["eval", "zoo:nope"]) == 2
     err = capsys.readouterr().err
-    assert "no zoo policy 'nope' (ant-medium-wnchl2;" in err and err.count("\n") == 1
+    assert "no zoo policy 'nope' (ant-medium-wnchl2, ant-medium-wnchl2b;" in err
+    assert err.count("\n") == 1
     assert main(["zoo", "add", "Bad Name", str(run)]) == 2
     assert main(["zoo", "add", "x", str(tmp_path)]) == 2
 

@@ -121,7 +121,12 @@ def add(
         "test_episodes": int(test_episodes),
         "file": file,
     }
-    index = [x for x in entries(directory) if x["name"] != name] + [e]
+    old = entries(directory)
+    names = [x["name"] for x in old]
+    if name in names:  # a replaced entry keeps its place in the listing
+        index = [e if x["name"] == name else x for x in old]
+    else:
+        index = [*old, e]
     from wnchl.fileio import atomic_write
 
     atomic_write(directory / INDEX, (json.dumps(index, indent=2) + "\n").encode())
