@@ -122,8 +122,7 @@ def add(
         "file": file,
     }
     old = entries(directory)
-    names = [x["name"] for x in old]
-    if name in names:  # a replaced entry keeps its place in the listing
+    if any(x["name"] == name for x in old):  # a replaced entry keeps its place
         index = [e if x["name"] == name else x for x in old]
     else:
         index = [*old, e]
