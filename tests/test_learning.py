@@ -122,6 +122,30 @@ def test_a_stage_needs_its_previous_stage_and_refuses_foreign_runs(tmp_path: Pat
     assert main(["experiment", "rq1", "--stage", "screen", "--out", str(tmp_path)]) == 2
 
 
+def test_until_pauses_every_run_and_the_same_command_without_it_continues(
+    tmp_path: Path, capsys
+) -> None:
+    out, straight = tmp_path / "paused", tmp_path / "straight"
+    screen = [*ARGS, "--stage", "screen", "--arms", "es1"]
+    assert main([*screen, "--until", "12", "--out", str(out)]) == 0
+    assert "paused at 12 each" in capsys.readouterr().out
+    runs = [out / f"runs/ant-medium/nchl/es1/seed{s}" for s in (0, 1)]
+    for run in runs:  # 12 is between the marks 8 and 16: each run stops at 8
+        assert sorted(read_scores(run)) == [8] and read_log(run)[-1]["evaluations"] <= 8
+    assert main([*screen, "--out", str(out)]) == 0
+    assert main([*screen, "--out", str(straight)]) == 0
+    for run in runs:
+        twin = straight / run.relative_to(out)
+        assert _log(run) == _log(twin)
+        assert _strip(read_scores(run).values()) == _strip(read_scores(twin).values())
+    assert main([*screen, "--until", "4", "--out", str(tmp_path / "none")]) == 0
+    assert "skipped (its first mark is past --until 4)" in capsys.readouterr().out
+    for bad in (["--until", "0"], ["--until", "8", "--report-only"]):
+        assert main([*screen, *bad, "--out", str(out)]) == 2
+    assert main(["experiment", "rq1", "--until", "8", "--out", str(out)]) == 2
+    assert "only apply to learning" in capsys.readouterr().err
+
+
 @pytest.mark.slow
 def test_stage_progress_counts_evaluations_and_starts_from_what_is_on_disk(
     tmp_path: Path, capsys

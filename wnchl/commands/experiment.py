@@ -11,7 +11,9 @@ or resumed when the command is run again; tables and figures land in
 ``learning`` (issue 11: which strategy learns the Ant fastest) runs one ``--stage``
 (screen, confirm, transfer) at budget ``tiny``, ``small`` (pilots) or ``study``
 (default: screen 10k evaluations x 2 seeds, confirm 25k x 3); ``--arms`` picks the
-arms (e.g. ``pgpe,pgpe[max_speed=0.3]``), ``--runs N`` the seeds per arm of the stage.
+arms (e.g. ``pgpe,pgpe[max_speed=0.3]``), ``--runs N`` the seeds per arm of the stage,
+``--until N`` a pause point (each run stops at its last test mark at or below N
+evaluations; the same command without it continues, exactly).
 ``--stage rq2`` trains nothing: it scores the paper's RQ2 over the Ant runs the other
 stages left on disk (each NcHL run's solution at 5k / 10k / 25k converted to WNcHL
 M_w = 2, beside the WNcHL M_w = 2 runs of the same arm) into ``OUT/rq2.md``.
@@ -84,6 +86,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--address", default=None, help="ray cluster address (default: local Ray)")
     p.add_argument("--runs", type=int, default=None, help="override the budget's runs per arm")
     p.add_argument(
+        "--until",
+        type=int,
+        default=None,
+        metavar="N",
+        help="learning: a pause point: each run stops at its last test mark at or below N "
+        "evaluations this time (the same command without --until continues it)",
+    )
+    p.add_argument(
         "--tasks",
         default=None,
         metavar="T1,T2",
@@ -124,8 +134,16 @@ def _run_learning(args: argparse.Namespace) -> int:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise WnchlError(f"--out {args.out}: {exc.strerror}") from None
+    if args.until is not None and (args.stage == "rq2" or args.report_only):
+        raise WnchlError("--until pauses training: it does not apply to rq2 or --report-only")
+    if args.until is not None and args.until < 1:
+        raise WnchlError(f"--until must be >= 1 evaluation, got {args.until}")
     ex = learning.Execution(
-        workers=args.workers, backend=args.backend, address=args.address, progress=args.progress
+        workers=args.workers,
+        backend=args.backend,
+        address=args.address,
+        progress=args.progress,
+        until=args.until,
     )
     budget = learning.BUDGETS[name]
     if args.stage == "rq2":
@@ -177,8 +195,8 @@ def run(args: argparse.Namespace) -> int:
     check_workers(args.workers, "--workers", remote=args.backend == "ray" and bool(args.address))
     if args.name == "learning":
         return _run_learning(args)
-    if args.stage or args.arms:
-        raise WnchlError("--stage and --arms only apply to learning")
+    if args.stage or args.arms or args.until is not None:
+        raise WnchlError("--stage, --arms and --until only apply to learning")
     if args.budget not in (None, "tiny", "small", "paper"):
         raise WnchlError(f"{args.name} budgets: tiny, small, paper; got {args.budget!r}")
     budget = get_budget(args.budget or "small", runs=args.runs)

@@ -247,6 +247,7 @@ class Execution:
     backend: str = "process"
     address: str | None = None
     progress: str = "off"  # a bar over the stage's evaluations (see `wnchl.progress`)
+    until: int | None = None  # a pause point: no run goes past this many evaluations now
 
     def say(self, msg: str) -> None:
         print(msg, flush=True)
@@ -260,8 +261,10 @@ def run_all(
     progress: Progress,
 ) -> None:
     """Advance every run to its budget, one after another (each spread over the workers).
-    ``progress`` counts the stage's evaluations (each run up to its budget); the mark
-    lines go through it, above its bar."""
+    With ``ex.until``, a run stops at its last mark at or below that many evaluations
+    (the same command without it continues). ``progress`` counts the stage's evaluations
+    (each run up to its budget, or its pause point); the mark lines go through it, above
+    its bar."""
     total = len(specs)
     say = progress.write
     offset = 0  # evaluations of the runs before this one, at their budgets
@@ -269,13 +272,17 @@ def run_all(
         label = f"[{i}/{total}] {spec.task} {spec.net} {spec.arm.name} seed{spec.seed}: "
         run_dir = spec.run_dir(out)
         done = read_scores(run_dir)
-        marks = marks_for(spec.max_evals, budget)
-        if all(m in done for m in marks):
+        marks = paused_marks(marks_for(spec.max_evals, budget), ex.until)
+        if not marks:
+            say(f"{label}skipped (its first mark is past --until {ex.until})")
+        elif all(m in done for m in marks):
             last = done[marks[-1]]
             say(f"{label}done ({last['evaluations']} evaluations, test {last['mean']:.1f})")
         else:
 
-            def seen(rec: dict[str, Any], base: int = offset, cap: int = spec.max_evals) -> None:
+            def seen(
+                rec: dict[str, Any], base: int = offset, cap: int = stop_at(spec, ex.until)
+            ) -> None:
                 progress.set(base + min(int(rec["evaluations"]), cap))
 
             advance(
@@ -291,20 +298,30 @@ def run_all(
                 callback=seen,
                 keep=kept_marks(spec.max_evals, budget),
             )
-        offset += spec.max_evals
+        offset += stop_at(spec, ex.until)
         progress.set(offset)
 
 
-def evaluations_done(specs: Sequence[RunSpec], out: Path) -> int:
-    """Evaluations the stage's runs hold now, each counted up to its budget (from the
-    last record of its log; a run not started counts 0)."""
+def paused_marks(marks: Sequence[int], until: int | None) -> list[int]:
+    """The marks a run goes through this time: all of them, or those up to ``until``."""
+    return list(marks) if until is None else [m for m in marks if m <= until]
+
+
+def stop_at(spec: RunSpec, until: int | None) -> int:
+    """Evaluations ``spec`` stops at this time: its budget, or the pause point."""
+    return spec.max_evals if until is None else min(spec.max_evals, int(until))
+
+
+def evaluations_done(specs: Sequence[RunSpec], out: Path, until: int | None = None) -> int:
+    """Evaluations the stage's runs hold now, each counted up to its budget or the pause
+    point ``until`` (from the last record of its log; a run not started counts 0)."""
     n = 0
     for s in specs:
         log = s.run_dir(out) / LOG
         if log.exists():
             records = parse_log(log)[0]
             if records:
-                n += min(int(records[-1].get("evaluations", 0)), s.max_evals)
+                n += min(int(records[-1].get("evaluations", 0)), stop_at(s, until))
     return n
 
 
@@ -621,11 +638,12 @@ def run(
     t0 = time.perf_counter()
     specs = stage_specs(stage, budget, out, arms, tasks)
     names = sorted({s.arm.name for s in specs})
-    total = sum(s.max_evals for s in specs)
-    ex.say(f"{stage}: {len(specs)} runs ({', '.join(names)}), {total} evaluations in all")
+    total = sum(stop_at(s, ex.until) for s in specs)
+    pause = "" if ex.until is None else f" (paused at {ex.until} each)"
+    ex.say(f"{stage}: {len(specs)} runs ({', '.join(names)}), {total} evaluations in all{pause}")
     # The stage's evaluations as --progress says (auto: a bar on a terminal); the per-run
     # mark lines print above the bar and are the log when no terminal is attached.
-    done = evaluations_done(specs, out)
+    done = min(evaluations_done(specs, out, ex.until), total)
     with Progress(
         total, desc=f"learning {stage}", unit="eval", mode=ex.progress, initial=done
     ) as bar:
