@@ -16,8 +16,13 @@ PYDIRS := wnchl tests bench codegen tools
 # mypy checks the whole wnchl package; codegen/ and c_runtime/ are checked as packages of
 # their own (see pyproject.toml).
 
+# The suite spreads its test files over the cores (pytest-xdist; a file's tests stay in
+# one worker, so its module fixtures are built once): `make test TEST_JOBS=0` runs it in
+# one process.
+TEST_JOBS ?= auto
+
 test: lint
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(TEST_JOBS) --dist loadfile
 
 lint: $(STAMP)
 	$(BIN)/ruff check $(PYDIRS)

@@ -132,6 +132,8 @@ def test_until_pauses_every_run_and_the_same_command_without_it_continues(
     runs = [out / f"runs/ant-medium/nchl/es1/seed{s}" for s in (0, 1)]
     for run in runs:  # 12 is between the marks 8 and 16: each run stops at 8
         assert sorted(read_scores(run)) == [8] and read_log(run)[-1]["evaluations"] <= 8
+    assert main([*screen, "--until", "12", "--out", str(out)]) == 0  # nothing to do
+    assert "seed1: paused at mark 8" in capsys.readouterr().out
     assert main([*screen, "--out", str(out)]) == 0
     assert main([*screen, "--out", str(straight)]) == 0
     for run in runs:

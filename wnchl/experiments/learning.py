@@ -277,7 +277,8 @@ def run_all(
             say(f"{label}skipped (its first mark is past --until {ex.until})")
         elif all(m in done for m in marks):
             last = done[marks[-1]]
-            say(f"{label}done ({last['evaluations']} evaluations, test {last['mean']:.1f})")
+            where = "done" if marks[-1] == spec.max_evals else f"paused at mark {marks[-1]}"
+            say(f"{label}{where} ({last['evaluations']} evaluations, test {last['mean']:.1f})")
         else:
 
             def seen(
