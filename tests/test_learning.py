@@ -273,3 +273,26 @@ def test_a_tied_mark_does_not_replace_the_best_tested_one() -> None:
     assert not is_new_best(3000, scores)
     scores[4000] = {"mean": 9.5}
     assert is_new_best(4000, scores) and not is_new_best(1000, scores)
+
+
+@pytest.mark.slow
+def test_the_committed_study_queue_runs_end_to_end_at_the_tiny_budget(tmp_path: Path) -> None:
+    # experiments/learning/continue.sh is how a later session carries the study on: its
+    # commands must exist and follow each other (confirm needs the screen, and so on).
+    script = Path(__file__).parents[1] / "experiments/learning/continue.sh"
+    out = tmp_path / "study"
+    env = {**os.environ, "BUDGET": "tiny", "OUT": str(out)}
+    env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env['PATH']}"
+    proc = subprocess.run(["bash", str(script), "1"], env=env, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    runs = out / "runs"
+    assert sorted(p.name for p in (runs / "ant-medium/wnchl2/es1-reeval").iterdir()) == [
+        f"seed{s}" for s in range(5)
+    ]
+    assert {p.name for p in (runs / "ant-medium/nchl").iterdir()} >= {
+        learning.parse_arm(a).key for a in learning.SCREEN_ARMS
+    }
+    rq2 = (out / "rq2.md").read_text()
+    assert "| ant-medium | `es1-reeval` | 16 | 5 |" in rq2  # >= 5 runs a side at the mark
+    for stage in ("screen", "confirm", "transfer"):
+        assert (out / f"{stage}.md").exists(), stage

@@ -1,0 +1,32 @@
+#!/usr/bin/env bash
+# The learning study's remaining pieces, in the order that answers the most per hour.
+# Every run resumes exactly from its checkpoint, so stop this at any point (Ctrl-C, or
+# kill) and run it again: finished pieces are reused, a stopped one continues.
+# Figures in the comments: this 2-core machine, both cores, ~1-2.5 h per 10k Ant
+# evaluations. Usage:  experiments/learning/continue.sh [WORKERS]   (default 2)
+# (BUDGET=tiny OUT=DIR runs the same sequence as a smoke test: tests/test_learning.py.)
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+command -v wnchl >/dev/null || PATH="$PWD/.venv/bin:$PATH"
+W=${1:-2}
+OUT=${OUT:-experiments/learning}
+STUDY=(wnchl experiment learning --budget "${BUDGET:-study}" --workers "$W" --out "$OUT")
+STUDY+=(--progress lines)
+
+# 1. RQ2 at 10k with >= 5 runs a side (issue 11): ant-medium WNcHL M_w = 2 and NcHL,
+#    both es1-reeval. --until keeps seed 0 of WNcHL (at 12k) where it is and brings the
+#    other seeds to 10k only. ~3 x 1.8 h + 3 x 1.3 h.
+"${STUDY[@]}" --stage transfer --arms es1-reeval --tasks ant-medium/wnchl2 --runs 5 --until 10000
+"${STUDY[@]}" --stage screen --arms es1-reeval --runs 5
+"${STUDY[@]}" --stage rq2
+
+# 2. The screen's other arms, 2 seeds each at 10k (~12 x 1.5 h).
+"${STUDY[@]}" --stage screen
+
+# 3. Confirm: the screen's two best arms to 25k x 3 seeds (es1-reeval seed 0 is at 14.3k).
+"${STUDY[@]}" --stage confirm
+
+# 4. Transfer: the confirm winner on ant-high, both WNcHL M_w = 2 nets (3 seeds to 25k)
+#    and the two VSR presets (3 seeds to 5k); then RQ2 over everything on disk.
+"${STUDY[@]}" --stage transfer
+"${STUDY[@]}" --stage rq2
