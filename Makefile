@@ -17,9 +17,10 @@ PYDIRS := wnchl tests bench codegen tools
 # their own (see pyproject.toml).
 
 # The suite spreads its test files over the cores (pytest-xdist; a file's tests stay in
-# one worker, so its module fixtures are built once): `make test TEST_JOBS=0` runs it in
-# one process.
-TEST_JOBS ?= auto
+# one worker, so its module fixtures are built once), one worker per CPU this process may
+# use (nproc; xdist's own "auto" counts physical cores when psutil is installed, which is
+# 1 on a 2-vCPU machine): `make test TEST_JOBS=0` runs it in one process.
+TEST_JOBS ?= $(shell nproc 2>/dev/null || echo 2)
 
 test: lint
 	$(BIN)/python -m pytest -q -n $(TEST_JOBS) --dist loadfile
