@@ -128,7 +128,7 @@ def test_until_pauses_every_run_and_the_same_command_without_it_continues(
     out, straight = tmp_path / "paused", tmp_path / "straight"
     screen = [*ARGS, "--stage", "screen", "--arms", "es1"]
     assert main([*screen, "--until", "12", "--out", str(out)]) == 0
-    assert "paused at 12 each" in capsys.readouterr().out
+    assert "(each paused at 12 at most)" in capsys.readouterr().out
     runs = [out / f"runs/ant-medium/nchl/es1/seed{s}" for s in (0, 1)]
     for run in runs:  # 12 is between the marks 8 and 16: each run stops at 8
         assert sorted(read_scores(run)) == [8] and read_log(run)[-1]["evaluations"] <= 8

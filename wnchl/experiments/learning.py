@@ -640,11 +640,11 @@ def run(
     specs = stage_specs(stage, budget, out, arms, tasks)
     names = sorted({s.arm.name for s in specs})
     total = sum(stop_at(s, ex.until) for s in specs)
-    pause = "" if ex.until is None else f" (paused at {ex.until} each)"
+    pause = "" if ex.until is None else f" (each paused at {ex.until} at most)"
     ex.say(f"{stage}: {len(specs)} runs ({', '.join(names)}), {total} evaluations in all{pause}")
     # The stage's evaluations as --progress says (auto: a bar on a terminal); the per-run
     # mark lines print above the bar and are the log when no terminal is attached.
-    done = min(evaluations_done(specs, out, ex.until), total)
+    done = evaluations_done(specs, out, ex.until)
     with Progress(
         total, desc=f"learning {stage}", unit="eval", mode=ex.progress, initial=done
     ) as bar:
