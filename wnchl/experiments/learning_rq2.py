@@ -299,7 +299,7 @@ def write_report(rows: Sequence[dict[str, Any]], out: Path, budget: StudyBudget)
     groups, pvalues = {}, {}
     for r in rows:
         mark = f"{r['mark'] / 1000:g}k" if r["mark"] >= 1000 else str(r["mark"])
-        name = f"{r['task']}\n{r['arm']} @ {mark}"
+        name = f"{r['task']}\n{r['arm']}\n@ {mark}"  # a line each: narrow groups do not overlap
         models = {
             "NcHL": [x["mean"] for x in r["nchl"]],
             "WNcHL converted": [x["converted"] for x in r["nchl"] if x["converted"] is not None],

@@ -161,12 +161,11 @@ def boxes(
     ax.set_xticks([t[0] for t in ticks], [t[1].replace("-", "\n", 1) for t in ticks], fontsize=8)
     ax.set_ylabel(ylabel)
     ax.grid(axis="y", alpha=0.3)
-    ax.legend(
+    ax.legend(  # beside the axes: tick labels of any height stay clear of it
         list(labels_seen.values()),
         list(labels_seen),
-        loc="upper center",
-        bbox_to_anchor=(0.5, -0.22),
-        ncol=len(labels_seen),
+        loc="center left",
+        bbox_to_anchor=(1.0, 0.5),
         frameon=False,
     )
     if title:
