@@ -267,7 +267,7 @@ def run_all(
     its bar."""
     total = len(specs)
     say = progress.write
-    offset = 0  # evaluations of the runs before this one, at their budgets
+    offset = 0  # evaluations of the runs before this one, at their budgets or pause points
     for i, spec in enumerate(specs, 1):
         label = f"[{i}/{total}] {spec.task} {spec.net} {spec.arm.name} seed{spec.seed}: "
         run_dir = spec.run_dir(out)
