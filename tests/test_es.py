@@ -200,6 +200,39 @@ def test_states_are_values_and_tell_counts_each_generation_once(name: str, kw: d
 
 
 @pytest.mark.parametrize("name,kw", ALL)
+def test_a_warm_start_centres_the_first_generation_on_the_start_genome(name: str, kw: dict) -> None:
+    es = make_strategy(name, **kw)
+    x0 = np.linspace(-3.0, 3.0, 6)  # far from every default start (U(-1, 1), N(0, I), 0)
+    fresh = es.init(4, 6)
+    if name == "random":
+        with pytest.raises(ConfigError, match="no start point"):
+            es.start_at(fresh, x0)
+        return
+    s = es.start_at(fresh, x0)
+    pop, _ = es.ask(s)
+    cold, _ = es.ask(fresh)
+    assert pop.shape == cold.shape  # a warm start costs no extra evaluation
+    if name == "es1":
+        # The start genome itself is evaluated, then m - 1 mutants at distance σ.
+        assert np.array_equal(pop[0], x0)
+        spread = np.linalg.norm(pop[1:] - x0, axis=1) / np.sqrt(6)
+        assert np.all(spread < 4 * es.sigma)
+    else:
+        # Antithetic or Gaussian samples around the start: their mean is the start.
+        tol = 1e-12 if name in ("es2", "pgpe", "openai-es") else 0.6  # cmaes: 8 draws, σ 0.35
+        assert np.allclose(pop.mean(axis=0), x0, atol=tol)
+    assert not np.allclose(cold.mean(axis=0), x0, atol=1.0)
+    # A warm start is for a new run only, and takes one finite genome of the right length.
+    s1, _ = es.tell(s, pop, _sphere(pop))
+    with pytest.raises(ConfigError, match="new run"):
+        es.start_at(s1, x0)
+    with pytest.raises(ConfigError, match="6 finite numbers"):
+        es.start_at(fresh, x0[:5])
+    with pytest.raises(ConfigError, match="6 finite numbers"):
+        es.start_at(fresh, np.full(6, np.nan))
+
+
+@pytest.mark.parametrize("name,kw", ALL)
 def test_each_generation_draws_fresh_noise(name: str, kw: dict) -> None:
     # Catches a noise key that drops the generation (issue 14's mutation): the
     # samples' deviations from the centre would then repeat from one generation to

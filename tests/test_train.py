@@ -180,6 +180,59 @@ def test_new_strategies_take_their_flags_and_record_resolved_defaults(tmp_path: 
         train(_cfg(tmp_path / "bad", es="es2", max_speed=0.1), progress="off")
 
 
+def test_a_warm_start_begins_at_the_policy_and_resumes_without_its_file(tmp_path: Path) -> None:
+    train(_cfg(tmp_path / "a", gens=6), progress="off")
+    start = tmp_path / "start.policy"
+    start.write_bytes((tmp_path / "a" / "best.policy").read_bytes())
+    x0 = wnchl.load_policy(start).genome()
+    # σ tiny: every genome of the first generation is the start, to rounding.
+    kw = dict(gens=1, sigma=1e-9, init_policy=str(start))
+    train(_cfg(tmp_path / "b", **kw), progress="off")
+    got = wnchl.load_policy(tmp_path / "b" / "best.policy").genome()
+    assert np.abs(got - x0).max() < 1e-7
+    train(_cfg(tmp_path / "cold", gens=1, sigma=1e-9), progress="off")  # without: U(-1, 1)
+    assert np.abs(wnchl.load_policy(tmp_path / "cold" / "best.policy").genome() - x0).max() > 0.1
+    # NcHL -> WNcHL (the same rule table), on the CLI; a run directory names its best.policy.
+    flags = ["--task", "toy-target", "--plugin", "test_es_toytask", "--progress", "off"]
+    assert main(["train", *flags, "--model", "wnchl", "--mw", "2", "--pop", "4", "--gens", "1",
+                 "--sigma", "1e-9", "--init-policy", str(tmp_path / "a"),
+                 "--out", str(tmp_path / "w")]) == 0  # fmt: skip
+    assert np.abs(wnchl.load_policy(tmp_path / "w" / "best.policy").genome() - x0).max() < 1e-7
+
+    # The start lives in the checkpoint: a resume never reads the file again.
+    kw = dict(gens=5, init_policy=str(start))
+    train(_cfg(tmp_path / "full", **kw), progress="off")
+
+    def stop(rec: dict) -> None:
+        if rec["gen"] == 1:
+            raise KeyboardInterrupt
+
+    train(_cfg(tmp_path / "part", **kw), progress="off", callback=stop)
+    start.unlink()
+    resume(tmp_path / "part", progress="off")
+    assert _strip(read_log(tmp_path / "part")) == _strip(read_log(tmp_path / "full"))
+    with pytest.raises(WnchlError, match="no such policy file"):
+        train(_cfg(tmp_path / "gone", **kw), progress="off")
+    assert not (tmp_path / "gone").exists()  # a bad start writes no run directory
+
+
+@pytest.mark.parametrize(
+    "kw,message",
+    [
+        (dict(model="hl"), "a nchl policy cannot start a hl run"),
+        (dict(es="random"), "random has no start point"),
+        (dict(task="toy-target-eta"), "its η is evolved, this run's is fixed at"),
+    ],
+)
+def test_a_warm_start_that_cannot_apply_is_a_config_error(
+    tmp_path: Path, kw: dict, message: str
+) -> None:
+    train(_cfg(tmp_path / "a", gens=1), progress="off")
+    with pytest.raises(ConfigError, match=message):
+        train(_cfg(tmp_path / "b", init_policy=str(tmp_path / "a"), **kw), progress="off")
+    assert not (tmp_path / "b").exists()
+
+
 def test_resume_can_extend_a_finished_run(tmp_path: Path) -> None:
     train(_cfg(tmp_path / "full", gens=5), progress="off")
     train(_cfg(tmp_path / "short", gens=3), progress="off")

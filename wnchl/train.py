@@ -31,6 +31,7 @@ from wnchl.errors import ConfigError, WnchlError
 from wnchl.es import STRATEGIES, make_strategy
 from wnchl.evaluate import EvalSpec, evaluate_population
 from wnchl.limits import MAX_CONFIG_BYTES, MAX_EPISODES, MAX_INT, MAX_POP, check_mw, check_workers
+from wnchl.nets import table_to_genome
 from wnchl.parallel import BACKENDS, make_backend
 from wnchl.rundir import (  # noqa: F401 - the run file names are part of this module's API
     BEST,
@@ -89,6 +90,7 @@ class TrainConfig:
     init_range: float | None = None
     init_std: float | None = None
     elite_reeval: bool | None = None
+    init_policy: str | None = None  # warm start: the search starts at this policy's genome
     max_speed: float | None = None
     momentum: float | None = None
     sigma_lr: float | None = None
@@ -500,6 +502,50 @@ def _setup(cfg: TrainConfig) -> _Setup:
     return _Setup(cfg, spec, pkw, dim, strategy)
 
 
+def start_genome(setup: _Setup) -> np.ndarray | None:
+    """The genome ``init_policy`` names (a policy file, a run directory's best.policy, or
+    zoo:NAME), for this run's model, net and η: the warm start's point. None without one.
+
+    NcHL and WNcHL share a rule table, so either starts the other (the paper's conversion,
+    then training); HL's table is per synapse. Read once, when the run starts: the start
+    is then part of the strategy's state, so a resume never reads the file again."""
+    import wnchl
+    from wnchl.zoo import resolve
+
+    cfg = setup.cfg
+    if cfg.init_policy is None:
+        return None
+    if setup.strategy.START_FIELD is None:
+        raise ConfigError(f"{cfg.es} has no start point to set (no --init-policy)")
+    path = Path(resolve(cfg.init_policy))
+    if path.is_dir() and (path / "best.policy").exists():
+        path = path / "best.policy"
+    policy = wnchl.load_policy(path)  # a clear PolicyFileError for a missing / bad file
+    where = f"init_policy {cfg.init_policy}"
+    if (policy.model == "hl") != (cfg.model == "hl"):
+        raise ConfigError(
+            f"{where}: a {policy.model} policy cannot start a {cfg.model} run (their rule "
+            "tables differ)"
+        )
+    sizes, eta = setup.pkw["sizes"], setup.pkw["eta"]
+    if tuple(policy.sizes) != tuple(sizes):
+        raise ConfigError(f"{where}: its net {policy.sizes} is not the task's {tuple(sizes)}")
+    if policy.eta != eta:
+
+        def says(e: float | None) -> str:
+            return "evolved" if e is None else f"fixed at {e:g}"
+
+        raise ConfigError(f"{where}: its η is {says(policy.eta)}, this run's is {says(eta)}")
+    for key in ("input_activation", "w0"):
+        if getattr(policy, key) != setup.pkw[key]:
+            print(
+                f"note: {where} was trained with {key} = {getattr(policy, key)}; this run "
+                f"uses {setup.pkw[key]}, so the start behaves differently here",
+                file=sys.stderr,
+            )
+    return table_to_genome(cfg.model, sizes, policy.rules, eta is not None)
+
+
 def _new_book() -> dict[str, Any]:
     return {
         "best_genome": None,
@@ -527,18 +573,23 @@ def train(
             (a KeyboardInterrupt raised there stops the run like Ctrl-C).
     """
     setup = _setup(cfg)
+    x0 = start_genome(setup)  # a bad --init-policy fails before the run directory exists
     with RunDir.create(cfg.out) as run:
         if run.restarted:
             print(
                 f"note: {run.path} was stopped before its first checkpoint; starting it again",
                 file=sys.stderr,
             )
-        return _start(setup, run, progress, callback)
+        return _start(setup, run, progress, callback, x0)
 
 
-def _start(setup: _Setup, run: RunDir, progress: str, callback: Any) -> TrainResult:
+def _start(
+    setup: _Setup, run: RunDir, progress: str, callback: Any, x0: np.ndarray | None
+) -> TrainResult:
     cfg = setup.cfg
     state = setup.strategy.init(cfg.seed, setup.dim)
+    if x0 is not None:
+        state = setup.strategy.start_at(state, x0)
     book = _new_book()
     _write_config(run, _resolve(cfg, setup.strategy))
     run.write_checkpoint(encode_checkpoint(cfg, state, book))
@@ -587,7 +638,7 @@ def resume(
         values["out"] = str(run_dir)
         setup = _setup(make_config(values, source=str(source)))
         if ck is None:
-            return _start(setup, run, progress, callback)
+            return _start(setup, run, progress, callback, start_genome(setup))
         state, book = ck.state, dict(ck.book)
         _write_config(run, _resolve(setup.cfg, setup.strategy))  # gens may have been extended
         _sync_best(run, book, setup)

@@ -71,6 +71,12 @@ _FLAGS: list[tuple[str, Any, str]] = [
     ("--max-steps", int, "episode length limit (the task's own by default)"),
     ("--eta", float, "fixed η for every rule (the task's own setting by default)"),
     ("--input-activation", str, "φ on observations: tanh or identity (tanh)"),
+    (
+        "--init-policy",
+        str,
+        "warm start: the search starts at this policy's genome (a policy file, run dir or "
+        "zoo:NAME of the same net; NcHL and WNcHL start each other)",
+    ),
     ("--w0", str, "initial weights of hl/nchl: zeros or uniform (zeros)"),
     ("--arithmetic", str, f"controller arithmetic: {', '.join(ARITHMETICS)} (float)"),
     (

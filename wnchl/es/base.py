@@ -76,6 +76,22 @@ class Strategy:
         new, metrics = self.update(state, population, f)
         return dataclasses.replace(new, generation=state.generation + 1), metrics
 
+    # The state field a warm start sets (the search distribution's centre); None: the
+    # strategy has no start point (random search).
+    START_FIELD: ClassVar[str | None] = None
+
+    def start_at(self, state: Any, x0: np.ndarray) -> Any:
+        """``state`` (fresh from :meth:`init`) with the search started at genome ``x0``: a
+        warm start, e.g. from a trained policy (``wnchl train --init-policy``)."""
+        if self.START_FIELD is None:
+            raise ConfigError(f"{self.name} has no start point to set (no --init-policy)")
+        if state.generation != 0:
+            raise ConfigError("a warm start applies to a new run only")
+        x0 = np.array(x0, dtype=np.float64).reshape(-1)
+        if x0.shape != (state.dim,) or not np.all(np.isfinite(x0)):
+            raise ConfigError(f"start genome must be {state.dim} finite numbers, got {x0.shape}")
+        return dataclasses.replace(state, **{self.START_FIELD: x0})
+
     def recommended(self, state: Any) -> np.ndarray | None:
         """The solution to deploy/test: the distribution mean, or the elite for ES1.
 

@@ -100,6 +100,8 @@ class CMAES(Strategy):
     ``N(0, init_std²·I)`` if ``init_std`` > 0, else ``U(-r, r)`` with ``r = init_range``
     (both 0: the origin)."""
 
+    START_FIELD = "mean"
+
     name = "cmaes"
 
     def __init__(

@@ -7,6 +7,10 @@ population (elite included, with its stored fitness); ``g_mean`` = mean of the
 genomes at generation 0 and ``m - 1`` afterwards. (The paper's text writes the
 mean over ``m``; jgea's code averages the ``n`` best, which is what we do.)
 
+``A warm start (:meth:`~wnchl.es.base.Strategy.start_at`, ``wnchl train --init-policy``)
+sets ``g_mean`` before the first generation, which is then the start genome and ``m - 1``
+genomes ``x0 + σ·N(0, I)`` (the ``U(-1, 1)`` draw is skipped).
+
 ``elite_reeval=True`` (not the paper's) evaluates the elite again every generation
 (``ask`` then returns ``m`` genomes, the elite first) and keeps the mean of all its
 evaluations as its fitness: one lucky episode no longer holds the elite in place
@@ -27,7 +31,7 @@ from wnchl.seeding import STREAM_INIT, STREAM_NOISE, rng_for
 @dataclass(frozen=True)
 class ES1State(StrategyState):
     sigma: float
-    mean: np.ndarray | None  # g_mean (None before the first tell)
+    mean: np.ndarray | None  # g_mean (None before the first tell, unless warm-started)
     elite: np.ndarray | None  # best genome so far
     elite_fitness: float  # its fitness (-inf before the first tell); a mean with re-evaluation
     elite_evals: int  # evaluations averaged into elite_fitness
@@ -43,6 +47,8 @@ class ES1(Strategy):
         init_range: generation 0 is ``U(-init_range, init_range)``.
         elite_reeval: evaluate the elite again each generation (see the module doc).
     """
+
+    START_FIELD = "mean"
 
     name = "es1"
 
@@ -83,7 +89,11 @@ class ES1(Strategy):
             rng = rng_for(state.seed, STREAM_NOISE, state.generation)
             noise = rng.standard_normal((self.popsize - 1, state.dim))
             pop = state.mean[None, :] + state.sigma * noise
-            if self.elite_reeval and state.elite is not None:
+            if state.elite is None:
+                # A warm start (start_at): generation 0 is the start genome and m - 1
+                # mutants of it, so the run's elite is never worse than where it started.
+                pop = np.vstack([state.mean[None, :], pop])
+            elif self.elite_reeval:
                 pop = np.vstack([state.elite[None, :], pop])
         return pop, state
 

@@ -43,6 +43,8 @@ class ES2(Strategy):
         init_std: θ₀ ~ N(0, init_std²·I).
     """
 
+    START_FIELD = "theta"
+
     name = "es2"
 
     def __init__(

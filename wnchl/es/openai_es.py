@@ -57,6 +57,8 @@ class OpenAIES(Strategy):
         init_std: θ₀ ~ N(0, init_std²·I) (1.0).
     """
 
+    START_FIELD = "theta"
+
     name = "openai-es"
 
     def __init__(

@@ -63,6 +63,8 @@ class PGPE(Strategy):
         dim: the genome size, to resolve the default ``sigma`` (else at :meth:`init`).
     """
 
+    START_FIELD = "center"
+
     name = "pgpe"
 
     def __init__(
