@@ -82,9 +82,8 @@ def test_zoo_add_list_json_and_zoo_names_as_policy_paths(
     assert main(["eval", "zoo:ant-medium-wnchl2", "--episodes", "1", "--max-steps", "20"]) == 0
     assert "ant-medium wnchl (mw=2): mean" in capsys.readouterr().out
     from wnchl.commands.eval import load_agent
-    from wnchl.commands.export import policy_path
 
-    assert policy_path("zoo:ant-medium-wnchl2") == zdir / "ant-medium-wnchl2.policy"
+    assert zoo.policy_file("zoo:ant-medium-wnchl2") == zdir / "ant-medium-wnchl2.policy"
     pol, task = load_agent("zoo:ant-medium-wnchl2", None)
     assert task == "ant-medium" and pol.mw == 2
     out = tmp_path / "c"
@@ -162,3 +161,39 @@ def test_zoo_add_scores_a_best_tested_pick_on_episodes_no_mark_has_seen(
     )
     assert e["evaluations"] == 1998  # still the mark's budget
     assert main(["zoo", "add", "ant-medium-nchl", str(run), "--fresh", "-1"]) == 2
+
+
+def test_zoo_add_of_a_warm_started_train_run_scores_it_afresh_and_counts_its_start(
+    tmp_path: Path, monkeypatch, capsys
+) -> None:
+    from test_es_toytask import register_toy
+
+    from wnchl.evaluate import evaluate_policy
+    from wnchl.experiments.marks import fresh_seeds
+    from wnchl.train import make_config, train
+
+    register_toy()
+    zdir = tmp_path / "zoo"
+    zdir.mkdir()
+    monkeypatch.setattr(zoo, "ZOO_DIR", zdir)
+    base = dict(task="toy-target", pop=6, out=str(tmp_path / "a"), plugins=["test_es_toytask"])
+    train(make_config({**base, "gens": 3}), progress="off")  # 6 + 5 + 5 evaluations
+    warm = {**base, "model": "wnchl", "mw": 2, "gens": 2, "out": str(tmp_path / "b")}
+    start_file = tmp_path / "a" / "recommended.policy"  # records its evaluations
+    train(make_config({**warm, "init_policy": str(start_file)}), progress="off")
+    assert main(["zoo", "add", "toy-w2", str(tmp_path / "b"), "--fresh", "3"]) == 0
+    assert "after a start found in" in capsys.readouterr().out
+    (e,) = zoo.entries()
+    rec = wnchl.load_policy(tmp_path / "b" / "recommended.policy")
+    assert e["evaluations"] == rec.meta["evaluations"] + 16 == 11 + 16
+    assert e["start"] == str(start_file) and "start" not in zoo.public(e)
+    want = evaluate_policy(rec, wnchl.make_task("toy-target"), fresh_seeds(3))
+    assert (e["test_mean"], e["test_std"], e["test_episodes"]) == (
+        float(want.mean()),
+        float(want.std()),
+        3,
+    )
+    assert (e["model"], e["mw"], e["strategy"]) == ("wnchl", 2, "es1")
+    # A train run has no held-out score to fall back on.
+    assert main(["zoo", "add", "toy-w2", str(tmp_path / "b"), "--fresh", "0"]) == 2
+    assert "--fresh" in capsys.readouterr().err

@@ -510,17 +510,14 @@ def start_genome(setup: _Setup) -> np.ndarray | None:
     then training); HL's table is per synapse. Read once, when the run starts: the start
     is then part of the strategy's state, so a resume never reads the file again."""
     import wnchl
-    from wnchl.zoo import resolve
+    from wnchl.zoo import policy_file
 
     cfg = setup.cfg
     if cfg.init_policy is None:
         return None
     if setup.strategy.START_FIELD is None:
         raise ConfigError(f"{cfg.es} has no start point to set (no --init-policy)")
-    path = Path(resolve(cfg.init_policy))
-    if path.is_dir() and (path / "best.policy").exists():
-        path = path / "best.policy"
-    policy = wnchl.load_policy(path)  # a clear PolicyFileError for a missing / bad file
+    policy = wnchl.load_policy(policy_file(cfg.init_policy))  # missing / bad: PolicyFileError
     where = f"init_policy {cfg.init_policy}"
     if (policy.model == "hl") != (cfg.model == "hl"):
         raise ConfigError(

@@ -93,16 +93,6 @@ def _task_of(policy: object) -> Task | None:
         return None
 
 
-def policy_path(spec: str) -> Path:
-    """A POLICY argument's file: a policy file, a run directory's best.policy, zoo:NAME."""
-    from wnchl.zoo import resolve
-
-    path = Path(resolve(spec))
-    if path.is_dir() and (path / "best.policy").exists():
-        return path / "best.policy"
-    return path
-
-
 def run(args: argparse.Namespace) -> int:
     import wnchl
     from wnchl.c_runtime import runtime_headers
@@ -118,7 +108,9 @@ def run(args: argparse.Namespace) -> int:
 
         target = get_target(args.target)
         require(target)  # no toolchain: say which packages, before writing anything
-    policy = wnchl.load_policy(policy_path(args.policy))
+    from wnchl.zoo import policy_file
+
+    policy = wnchl.load_policy(policy_file(args.policy))
     arith, adt = arithmetic_of(policy, args.arithmetic, args.activation_dtype)
     written = [f"{args.name}.{ext}" for ext in ("h", "c", "memory.json", "memory.txt")]
     written += [*runtime_headers(arith), f"{args.name}.{args.target}.json", args.name]

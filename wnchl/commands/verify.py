@@ -91,7 +91,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     import wnchl
-    from wnchl.commands.export import policy_path
+    from wnchl.zoo import policy_file
 
     integer("--episodes", args.episodes, lo=1, hi=MAX_EPISODES)
     check_seed(args.seed, "--seed")
@@ -103,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
         raise WnchlError(f"--max-steps must be >= 1, got {args.max_steps}")
     if args.live and not args.target:
         raise WnchlError("--live runs the firmware on an emulated chip: give --target T")
-    policy = wnchl.load_policy(policy_path(args.policy))
+    policy = wnchl.load_policy(policy_file(args.policy))
     from wnchl.policy import arithmetic_of
 
     args.arithmetic, args.activation_dtype = arithmetic_of(

@@ -9,6 +9,11 @@ made on the held-out episodes, so its score there is optimistic: on the Ant the 
 ``test_mean`` / ``test_std`` come from ``--fresh N`` (default 20) further episodes that no
 mark has seen (``--fresh 0``: the mark's own score). A VSR episode is deterministic on
 its validation terrains, so a VSR entry keeps the mark's score.
+
+A ``wnchl train`` run (no held-out marks) adds its recommended solution, scored on
+``--fresh N`` episodes (Ant: the same fresh seeds; VSR: the first N validation terrains).
+Its ``evaluations`` count the run's and, for a warm start (``--init-policy``), those
+that found the start, when its file records them.
 """
 
 from __future__ import annotations
@@ -32,9 +37,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     add_json(p, "the list")
     acts = p.add_subparsers(dest="action", metavar="ACTION")
-    a = acts.add_parser("add", help="add a learning-study run's recommended policy")
+    a = acts.add_parser("add", help="add a study or training run's recommended policy")
     a.add_argument("name", help="zoo name, e.g. ant-medium-nchl")
-    a.add_argument("run_dir", help="a run directory of `wnchl experiment learning`")
+    a.add_argument(
+        "run_dir", help="a run directory of `wnchl experiment learning` or `wnchl train`"
+    )
     a.add_argument("--dir", default=None, help="zoo directory (default: the package's)")
     a.add_argument(
         "--fresh",
@@ -54,8 +61,12 @@ def _add(args: argparse.Namespace) -> int:
 
     run = Path(args.run_dir)
     scores = read_scores(run)
+    if not scores and (run / "config.json").exists() and (run / "checkpoint.npz").exists():
+        return _add_train_run(args, run)
     if not scores or not (run / RECOMMENDED).exists() or not (run / "config.json").exists():
-        raise WnchlError(f"{run}: not a learning-study run (no test scores / {RECOMMENDED})")
+        raise WnchlError(
+            f"{run}: not a run directory of `wnchl experiment learning` or `wnchl train`"
+        )
     cfg = json.loads((run / "config.json").read_text())
     # The best-tested mark's solution where the run keeps one (else the last mark's).
     source = run / BEST_TESTED if (run / BEST_TESTED).exists() else run / RECOMMENDED
@@ -86,7 +97,47 @@ def _add(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_train_run(args: argparse.Namespace, run: Path) -> int:
+    """``zoo add`` of a ``wnchl train`` run: its recommended solution, scored afresh."""
+    import wnchl
+    from wnchl import zoo
+    from wnchl.rundir import RECOMMENDED
+
+    cfg = json.loads((run / "config.json").read_text())
+    source = run / RECOMMENDED if (run / RECOMMENDED).exists() else run / "best.policy"
+    if not source.exists():
+        raise WnchlError(f"{run}: the run has written no policy yet")
+    fresh = limits.integer("--fresh", args.fresh, lo=1)  # a train run has no held-out score
+    workers = limits.check_workers(args.workers, "--workers")
+    evaluations = int(wnchl.load_policy(source).meta.get("evaluations") or 0)
+    start = cfg.get("init_policy")
+    before = 0
+    if start:
+        try:  # the start's own search, when its file says how long it took
+            before = int(wnchl.load_policy(zoo.policy_file(start)).meta["evaluations"])
+        except (WnchlError, KeyError, TypeError, ValueError):
+            print(f"note: the start {start} records no evaluations here; counting this run's only")
+    mean, std, episodes = _fresh_score(source, fresh, workers)
+    what = f"{evaluations} evaluations" + (f" after a start found in {before}" if start else "")
+    print(f"zoo add: {what}; {mean:.1f} ± {std:.1f} on {episodes} fresh episodes")
+    e = zoo.add(
+        args.name,
+        source,
+        strategy=str(cfg.get("es")),
+        evaluations=evaluations + before,
+        test_mean=mean,
+        test_std=std,
+        test_episodes=episodes,
+        start=start,
+        directory=Path(args.dir) if args.dir else None,
+    )
+    print(f"added zoo:{e['name']} ({e['task']} {e['model']}, test {e['test_mean']:.1f})")
+    return 0
+
+
 def _fresh_score(source: Path, episodes: int, workers: int) -> tuple[float, float, int]:
+    """Mean, std and count over ``episodes`` episodes no study mark has scored (Ant:
+    :func:`~wnchl.experiments.marks.fresh_seeds`; VSR: the validation terrains)."""
     import wnchl
     from wnchl.evaluate import evaluate_policy
     from wnchl.experiments.marks import fresh_seeds
@@ -94,8 +145,13 @@ def _fresh_score(source: Path, episodes: int, workers: int) -> tuple[float, floa
     policy = wnchl.load_policy(source)
     if policy.task is None:
         raise WnchlError(f"{source}: the policy names no task to score it on")
-    task = wnchl.make_task(policy.task, **dict(policy.meta.get("task_kwargs") or {}))
-    s = evaluate_policy(policy, task, fresh_seeds(episodes), workers=min(workers, episodes))
+    kwargs = dict(policy.meta.get("task_kwargs") or {})
+    if policy.task.startswith("vsr"):
+        task = wnchl.make_task(policy.task, **{**kwargs, "terrain": "validation"})
+        seeds = list(range(episodes))
+    else:
+        task, seeds = wnchl.make_task(policy.task, **kwargs), fresh_seeds(episodes)
+    s = evaluate_policy(policy, task, seeds, workers=min(workers, episodes))
     return float(s.mean()), float(s.std()), episodes
 
 
@@ -116,12 +172,12 @@ def run(args: argparse.Namespace) -> int:
     from wnchl.tasks.base import make_task
 
     for e in items:
-        mw = f" M_w={e['mw']}" if e["mw"] else ""
+        model = f"{e['model']} M_w={e['mw']}" if e["mw"] else e["model"]
         unit = make_task(e["task"]).fitness_unit  # Ant: progress reward; VSR: metres
         n = e.get("test_episodes")
         over = f" ({n} episodes)" if n else ""
         print(
-            f"zoo:{e['name']:<22} {e['task']:<16} {e['model']}{mw:<7} {e['strategy']:<10} "
+            f"zoo:{e['name']:<22} {e['task']:<16} {model:<13} {e['strategy']:<10} "
             f"{e['evaluations']:>7} evaluations  test {e['test_mean']:.1f} ± {e['test_std']:.1f} "
             f"{unit}{over}"
         )

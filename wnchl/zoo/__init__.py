@@ -5,7 +5,8 @@ directory), ``task``, ``model``, ``mw``, ``strategy``, ``evaluations`` (spent to
 it), ``test_mean`` / ``test_std`` (held-out test score) and ``test_episodes``.
 :func:`resolve` turns ``zoo:NAME`` into the entry's file wherever a policy path is
 accepted (``wnchl eval / export / verify / render``); ``wnchl zoo`` lists the entries
-and ``wnchl zoo add`` adds one from a learning-study run.
+and ``wnchl zoo add`` adds one from a learning-study or training run (a warm-started
+one's entry says where it began: ``start``).
 """
 
 from __future__ import annotations
@@ -79,6 +80,14 @@ def resolve(spec: str) -> str:
     return spec
 
 
+def policy_file(spec: str) -> Path:
+    """A POLICY argument's file: a policy file, a run directory's best.policy, or zoo:NAME."""
+    path = Path(resolve(spec))
+    if path.is_dir() and (path / "best.policy").exists():
+        return path / "best.policy"
+    return path
+
+
 def public(e: dict[str, Any]) -> dict[str, Any]:
     """An entry as ``wnchl zoo --json`` shows it: exactly :data:`KEYS`."""
     return {k: e[k] for k in KEYS}
@@ -93,10 +102,12 @@ def add(
     test_mean: float,
     test_std: float,
     test_episodes: int,
+    start: str | None = None,
     directory: Path | None = None,
 ) -> dict[str, Any]:
     """Copy a policy into the zoo under ``name`` and index it (replacing an entry of
-    the same name). Task, model and M_w are read from the policy file itself."""
+    the same name). Task, model and M_w are read from the policy file itself; ``start``
+    names the policy a warm-started run began from (kept in the index, not in --json)."""
     import wnchl
 
     if not _NAME.fullmatch(name):
@@ -121,6 +132,8 @@ def add(
         "test_episodes": int(test_episodes),
         "file": file,
     }
+    if start:
+        e["start"] = str(start)
     old = entries(directory)
     if any(x["name"] == name for x in old):  # a replaced entry keeps its place
         index = [e if x["name"] == name else x for x in old]
