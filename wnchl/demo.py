@@ -169,9 +169,11 @@ def zoo_stage(task_name: str, out: Path, *, workers: int, seed: int) -> bool:
         return True
     e = zoo.entry(name)
     mw = f" M_w = {e['mw']}" if e["mw"] else ""
+    # A warm-started entry's evaluations include the search that found its start.
+    start = f" (warm start from {e['start']})" if e.get("start") else ""
     print(
         f"\nA policy from the zoo, zoo:{name}: {e['model']}{mw}, found by {e['strategy']} "
-        f"in {e['evaluations']} evaluations; held-out test {e['test_mean']:.0f} "
+        f"in {e['evaluations']} evaluations{start}; held-out test {e['test_mean']:.0f} "
         f"± {e['test_std']:.0f} over {e.get('test_episodes', '?')} episodes of 1000 steps"
     )
     policy = wnchl.load_policy(zoo.path_of(name))
