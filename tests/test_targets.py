@@ -187,8 +187,15 @@ def test_does_not_fit_errors():
     assert not ts.fits
     with pytest.raises(T.TargetError, match=r"needs \d+ B RAM .*atmega328p has 2048 B"):
         T.check_fit(ts)
+    # The error says what to try; the ATmega2560's 8 kB holds it.
+    hints = T.fit_hints(cm, ts)
+    assert hints[0] == "--activation-dtype int8" and hints[-1] == "--target atmega2560"
+    with pytest.raises(T.TargetError, match=r"B over\); try --activation-dtype int8 or "):
+        T.check_fit(ts, hints)
     # NcHL ant-high: the weights alone are 160 kB, avr-gcc cannot even declare them
-    with pytest.raises(T.TargetError, match=r"needs 1\d{5} B RAM, atmega328p has 2048 B"):
+    with pytest.raises(
+        T.TargetError, match=r"needs 1\d{5} B RAM, atmega328p has 2048 B.*try --model wnchl"
+    ):
         T.measure(to_cmodel(policy("nchl", sizes=(28, 256, 128, 8)), name="bign"), tg)
     # ... and in int8 the same WNcHL fits, stack included
     ts8 = T.measure(

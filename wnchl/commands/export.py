@@ -149,7 +149,7 @@ def run(args: argparse.Namespace) -> int:
     if target is not None:
         import json
 
-        from wnchl.targets import check_fit, measure
+        from wnchl.targets import check_fit, fit_hints, measure
 
         check_cmodel(res.cmodel, target)
         ts = measure(res.cmodel, target)
@@ -157,5 +157,5 @@ def run(args: argparse.Namespace) -> int:
         pj.write_text(json.dumps(ts.as_dict(), indent=2) + "\n", encoding="utf-8")
         print(f"wrote {pj}")
         print(ts.to_text())
-        check_fit(ts)
+        check_fit(ts, fit_hints(res.cmodel, ts))
     return 0

@@ -19,7 +19,14 @@ from wnchl.targets.registry import (
     get_target,
     require,
 )
-from wnchl.targets.size import SectionSizes, TargetSize, check_fit, measure, parse_size_sysv
+from wnchl.targets.size import (
+    SectionSizes,
+    TargetSize,
+    check_fit,
+    fit_hints,
+    measure,
+    parse_size_sysv,
+)
 
 __all__ = [
     "CONTROL_PERIOD",
@@ -31,6 +38,7 @@ __all__ = [
     "TargetSize",
     "check_cmodel",
     "check_fit",
+    "fit_hints",
     "get_target",
     "measure",
     "parse_size_sysv",

@@ -13,12 +13,14 @@ from __future__ import annotations
 import re
 import shutil
 import subprocess
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 from wnchl.codegen.generate import CModel, generate, layout, render_size_main
 from wnchl.targets.registry import (
+    TARGETS,
     Target,
     TargetError,
     build_for,
@@ -184,6 +186,7 @@ def measure(cm: CModel, target: Target | str) -> TargetSize:
                 f"controller does not fit {target.name}: its state alone needs {state} B RAM, "
                 f"{target.name} has {target.ram} B ({state - (target.ram or 0)} B over; "
                 f"too large even to compile for AVR)"
+                + ("; try --model wnchl --mw 2 (no weights stored)" if cm.model != "wnchl" else "")
             )
     src = generate(cm)
     files = dict(src.files)
@@ -228,17 +231,45 @@ def measure(cm: CModel, target: Target | str) -> TargetSize:
     )
 
 
-def check_fit(ts: TargetSize) -> None:
-    """Raise TargetError with a one-line reason when ``ts`` does not fit its chip."""
+def fit_hints(cm: CModel, ts: TargetSize) -> list[str]:
+    """What would shrink an export that does not fit: smaller stored activations, integer
+    arithmetic (Q7 rules on 8-bit chips), a smaller window, a chip with the room."""
+    hints = []
+    if cm.model == "nchl":
+        hints.append("--model wnchl --mw 2 (no weights stored)")
+    if cm.model == "wnchl" and cm.activation_dtype != "int8":
+        hints.append("--activation-dtype int8")
+    if cm.arithmetic == "float":
+        hints.append("--arithmetic fixed")
+    if cm.model == "wnchl" and (cm.mw or 0) > 1:
+        hints.append("a smaller --mw")
+    roomy = [
+        t.name
+        for t in TARGETS.values()
+        if t.name != ts.target
+        and t.ram is not None
+        and t.flash is not None
+        and t.ram >= ts.ram_needed
+        and t.flash >= ts.firmware_flash
+    ]
+    if roomy:
+        hints.append(f"--target {min(roomy, key=lambda n: TARGETS[n].ram or 0)}")
+    return hints
+
+
+def check_fit(ts: TargetSize, hints: Sequence[str] = ()) -> None:
+    """Raise TargetError with a one-line reason (and ``hints``, what to try) when ``ts``
+    does not fit its chip."""
+    tail = f"; try {' or '.join(hints)}" if hints else ""
     if ts.flash_available is not None and ts.firmware_flash > ts.flash_available:
         raise TargetError(
             f"controller does not fit {ts.target}: needs {ts.firmware_flash} B flash "
             f"(controller {ts.controller_flash} B), {ts.target} has {ts.flash_available} B "
-            f"({ts.firmware_flash - ts.flash_available} B over)"
+            f"({ts.firmware_flash - ts.flash_available} B over){tail}"
         )
     if ts.ram_available is not None and ts.ram_needed > ts.ram_available:
         raise TargetError(
             f"controller does not fit {ts.target}: needs {ts.ram_needed} B RAM "
             f"(data+bss {ts.firmware_ram} B + stack {ts.stack_estimate} B), {ts.target} has "
-            f"{ts.ram_available} B ({ts.ram_needed - ts.ram_available} B over)"
+            f"{ts.ram_available} B ({ts.ram_needed - ts.ram_available} B over){tail}"
         )
