@@ -208,9 +208,21 @@ def test_a_warm_start_begins_at_the_policy_and_resumes_without_its_file(tmp_path
             raise KeyboardInterrupt
 
     train(_cfg(tmp_path / "part", **kw), progress="off", callback=stop)
+    # The run keeps its copy of the start beside its config.
+    kept = wnchl.load_policy(tmp_path / "part" / "start.policy")
+    assert np.array_equal(kept.rules, wnchl.load_policy(start).rules)
     start.unlink()
     resume(tmp_path / "part", progress="off")
     assert _strip(read_log(tmp_path / "part")) == _strip(read_log(tmp_path / "full"))
+    # Stopped before its first checkpoint, a run starts again from its own copy.
+    train(_cfg(tmp_path / "again", gens=5, init_policy=str(tmp_path / "a")), progress="off")
+    (tmp_path / "again" / "checkpoint.npz").unlink()
+    (tmp_path / "again" / "log.jsonl").unlink()
+    (tmp_path / "again" / "best.policy").unlink()
+    (tmp_path / "again" / "recommended.policy").unlink()
+    (tmp_path / "a" / "best.policy").rename(tmp_path / "a-best.policy")
+    resume(tmp_path / "again", progress="off")
+    assert _strip(read_log(tmp_path / "again")) == _strip(read_log(tmp_path / "full"))
     with pytest.raises(WnchlError, match="no such policy file"):
         train(_cfg(tmp_path / "gone", **kw), progress="off")
     assert not (tmp_path / "gone").exists()  # a bad start writes no run directory

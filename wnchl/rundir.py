@@ -9,6 +9,7 @@ A run directory holds::
                     (npz + JSON, :mod:`wnchl.checkpoint`; an old checkpoint.pkl is refused)
     log.jsonl       one JSON object per generation
     best.policy     the best genome so far, as a policy file
+    start.policy    a warm start's policy (``--init-policy``), copied as the run began
     provenance.json who ran it on what, per session (:mod:`wnchl.provenance`)
 
 Every write is atomic (temp file, fsync, rename) or an append, and they happen in an
@@ -18,7 +19,8 @@ continues exactly::
 
     1. run.lock                       only the lock: `train --out D` starts afresh
     2. config.json, config.toml,      unstarted: `train --out D` or `--resume D` starts it
-       provenance.json (a new run)
+       provenance.json (a new run),
+       start.policy (a warm start)
     3. checkpoint (gen 0), log.jsonl  resumable from here on
     per generation g:
     4. best.policy, if g improved it  resume rewrites it from the checkpoint
@@ -59,11 +61,12 @@ BEST = "best.policy"
 # OpenAI-ES / CMA-ES), as of the checkpoint; a learning-study mark adds its test scores.
 RECOMMENDED = "recommended.policy"
 PROVENANCE = "provenance.json"
+START = "start.policy"  # a warm start's policy: the run keeps where it began
 CHECKPOINTS = (CHECKPOINT, OLD_PICKLE)  # every name a checkpoint may have (one per format)
 RUN_FILES = frozenset(
-    (LOCK, CONFIG_JSON, CONFIG_TOML, LOG, BEST, RECOMMENDED, PROVENANCE, *CHECKPOINTS)
+    (LOCK, CONFIG_JSON, CONFIG_TOML, LOG, BEST, RECOMMENDED, PROVENANCE, START, *CHECKPOINTS)
 )
-_UNSTARTED_FILES = frozenset((LOCK, CONFIG_JSON, CONFIG_TOML, PROVENANCE))
+_UNSTARTED_FILES = frozenset((LOCK, CONFIG_JSON, CONFIG_TOML, PROVENANCE, START))
 _TEMP = re.compile(r"\.(?P<name>.+)\.[^.]+\.tmp\Z")  # atomic_write's temp files
 
 CRASH_ENV = "WNCHL_CRASH_AT"
@@ -341,6 +344,10 @@ class RunDir:
     def write_best(self, policy: Policy) -> None:
         crash_point()
         policy.save(self.path / BEST)
+
+    def write_start(self, policy: Policy) -> None:
+        crash_point()
+        policy.save(self.path / START)
 
     def write_recommended(self, policy: Policy) -> None:
         crash_point()

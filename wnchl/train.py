@@ -40,6 +40,7 @@ from wnchl.rundir import (  # noqa: F401 - the run file names are part of this m
     CONFIG_TOML,
     LOG,
     RECOMMENDED,
+    START,
     RunDir,
     read_log,
 )
@@ -502,13 +503,15 @@ def _setup(cfg: TrainConfig) -> _Setup:
     return _Setup(cfg, spec, pkw, dim, strategy)
 
 
-def start_genome(setup: _Setup) -> np.ndarray | None:
+def start_genome(setup: _Setup, run_dir: Path | None = None) -> tuple[np.ndarray, Policy] | None:
     """The genome ``init_policy`` names (a policy file, a run directory's best.policy, or
-    zoo:NAME), for this run's model, net and η: the warm start's point. None without one.
+    zoo:NAME), for this run's model, net and η, and its policy: the warm start's point.
+    None without one. ``run_dir``: a run that began already kept its copy (start.policy).
 
     NcHL and WNcHL share a rule table, so either starts the other (the paper's conversion,
-    then training); HL's table is per synapse. Read once, when the run starts: the start
-    is then part of the strategy's state, so a resume never reads the file again."""
+    then training); HL's table is per synapse. Read once, when the run starts: the run
+    keeps a copy and the start is part of the strategy's state from generation 0, so a
+    resume never reads the file again."""
     import wnchl
     from wnchl.zoo import policy_file
 
@@ -517,7 +520,9 @@ def start_genome(setup: _Setup) -> np.ndarray | None:
         return None
     if setup.strategy.START_FIELD is None:
         raise ConfigError(f"{cfg.es} has no start point to set (no --init-policy)")
-    policy = wnchl.load_policy(policy_file(cfg.init_policy))  # missing / bad: PolicyFileError
+    kept = None if run_dir is None else Path(run_dir) / START
+    source = kept if kept is not None and kept.exists() else policy_file(cfg.init_policy)
+    policy = wnchl.load_policy(source)  # missing / bad: PolicyFileError
     where = f"init_policy {cfg.init_policy}"
     if (policy.model == "hl") != (cfg.model == "hl"):
         raise ConfigError(
@@ -540,7 +545,7 @@ def start_genome(setup: _Setup) -> np.ndarray | None:
                 f"uses {setup.pkw[key]}, so the start behaves differently here",
                 file=sys.stderr,
             )
-    return table_to_genome(cfg.model, sizes, policy.rules, eta is not None)
+    return table_to_genome(cfg.model, sizes, policy.rules, eta is not None), policy
 
 
 def _new_book() -> dict[str, Any]:
@@ -570,25 +575,31 @@ def train(
             (a KeyboardInterrupt raised there stops the run like Ctrl-C).
     """
     setup = _setup(cfg)
-    x0 = start_genome(setup)  # a bad --init-policy fails before the run directory exists
+    start = start_genome(setup)  # a bad --init-policy fails before the run directory exists
     with RunDir.create(cfg.out) as run:
         if run.restarted:
             print(
                 f"note: {run.path} was stopped before its first checkpoint; starting it again",
                 file=sys.stderr,
             )
-        return _start(setup, run, progress, callback, x0)
+        return _start(setup, run, progress, callback, start)
 
 
 def _start(
-    setup: _Setup, run: RunDir, progress: str, callback: Any, x0: np.ndarray | None
+    setup: _Setup,
+    run: RunDir,
+    progress: str,
+    callback: Any,
+    start: tuple[np.ndarray, Policy] | None,
 ) -> TrainResult:
     cfg = setup.cfg
     state = setup.strategy.init(cfg.seed, setup.dim)
-    if x0 is not None:
-        state = setup.strategy.start_at(state, x0)
+    if start is not None:
+        state = setup.strategy.start_at(state, start[0])
     book = _new_book()
     _write_config(run, _resolve(cfg, setup.strategy))
+    if start is not None:
+        run.write_start(start[1])
     run.write_checkpoint(encode_checkpoint(cfg, state, book))
     run.start_log(0)
     return _loop(setup, run, state, book, progress, callback)
@@ -635,7 +646,7 @@ def resume(
         values["out"] = str(run_dir)
         setup = _setup(make_config(values, source=str(source)))
         if ck is None:
-            return _start(setup, run, progress, callback, start_genome(setup))
+            return _start(setup, run, progress, callback, start_genome(setup, run.path))
         state, book = ck.state, dict(ck.book)
         _write_config(run, _resolve(setup.cfg, setup.strategy))  # gens may have been extended
         _sync_best(run, book, setup)

@@ -101,7 +101,7 @@ def _add_train_run(args: argparse.Namespace, run: Path) -> int:
     """``zoo add`` of a ``wnchl train`` run: its recommended solution, scored afresh."""
     import wnchl
     from wnchl import zoo
-    from wnchl.rundir import RECOMMENDED
+    from wnchl.rundir import RECOMMENDED, START
 
     cfg = json.loads((run / "config.json").read_text())
     source = run / RECOMMENDED if (run / RECOMMENDED).exists() else run / "best.policy"
@@ -113,8 +113,10 @@ def _add_train_run(args: argparse.Namespace, run: Path) -> int:
     start = cfg.get("init_policy")
     before = 0
     if start:
+        kept = run / START  # the run's own copy, else the file its config names
+        where = kept if kept.exists() else zoo.policy_file(start)
         try:  # the start's own search, when its file says how long it took
-            before = int(wnchl.load_policy(zoo.policy_file(start)).meta["evaluations"])
+            before = int(wnchl.load_policy(where).meta["evaluations"])
         except (WnchlError, KeyError, TypeError, ValueError):
             print(f"note: the start {start} records no evaluations here; counting this run's only")
     mean, std, episodes = _fresh_score(source, fresh, workers)
