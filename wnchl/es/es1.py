@@ -7,7 +7,7 @@ population (elite included, with its stored fitness); ``g_mean`` = mean of the
 genomes at generation 0 and ``m - 1`` afterwards. (The paper's text writes the
 mean over ``m``; jgea's code averages the ``n`` best, which is what we do.)
 
-``A warm start (:meth:`~wnchl.es.base.Strategy.start_at`, ``wnchl train --init-policy``)
+A warm start (:meth:`~wnchl.es.base.Strategy.start_at`, ``wnchl train --init-policy``)
 sets ``g_mean`` before the first generation, which is then the start genome and ``m - 1``
 genomes ``x0 + σ·N(0, I)`` (the ``U(-1, 1)`` draw is skipped).
 
