@@ -194,6 +194,8 @@ def test_zoo_add_of_a_warm_started_train_run_scores_it_afresh_and_counts_its_sta
         3,
     )
     assert (e["model"], e["mw"], e["strategy"]) == ("wnchl", 2, "es1")
+    capsys.readouterr()
+    assert main(["zoo"]) == 0 and "; warm start" in capsys.readouterr().out
     # A train run has no held-out score to fall back on.
     assert main(["zoo", "add", "toy-w2", str(tmp_path / "b"), "--fresh", "0"]) == 2
     assert "--fresh" in capsys.readouterr().err

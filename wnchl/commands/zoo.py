@@ -178,9 +178,10 @@ def run(args: argparse.Namespace) -> int:
         unit = make_task(e["task"]).fitness_unit  # Ant: progress reward; VSR: metres
         n = e.get("test_episodes")
         over = f" ({n} episodes)" if n else ""
+        warm = "; warm start" if e.get("start") else ""  # evaluations include the start's
         print(
             f"zoo:{e['name']:<22} {e['task']:<16} {model:<13} {e['strategy']:<10} "
             f"{e['evaluations']:>7} evaluations  test {e['test_mean']:.1f} ± {e['test_std']:.1f} "
-            f"{unit}{over}"
+            f"{unit}{over}{warm}"
         )
     return 0
