@@ -56,7 +56,6 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def _add(args: argparse.Namespace) -> int:
     import wnchl
-    from wnchl import zoo
     from wnchl.experiments.marks import BEST_TESTED, RECOMMENDED, read_scores
 
     run = Path(args.run_dir)
@@ -83,18 +82,7 @@ def _add(args: argparse.Namespace) -> int:
             f"± {rec['std']:.1f} on the held-out episodes; {mean:.1f} ± {std:.1f} on "
             f"{episodes} fresh ones"
         )
-    e = zoo.add(
-        args.name,
-        source,
-        strategy=str(cfg.get("es")),
-        evaluations=rec["evaluations"],
-        test_mean=mean,
-        test_std=std,
-        test_episodes=episodes,
-        directory=Path(args.dir) if args.dir else None,
-    )
-    print(f"added zoo:{e['name']} ({e['task']} {e['model']}, test {e['test_mean']:.1f})")
-    return 0
+    return _index(args, source, cfg, rec["evaluations"], (mean, std, episodes))
 
 
 def _add_train_run(args: argparse.Namespace, run: Path) -> int:
@@ -122,14 +110,28 @@ def _add_train_run(args: argparse.Namespace, run: Path) -> int:
     mean, std, episodes = _fresh_score(source, fresh, workers)
     what = f"{evaluations} evaluations" + (f" after a start found in {before}" if start else "")
     print(f"zoo add: {what}; {mean:.1f} ± {std:.1f} on {episodes} fresh episodes")
+    return _index(args, source, cfg, evaluations + before, (mean, std, episodes), start)
+
+
+def _index(
+    args: argparse.Namespace,
+    source: Path,
+    cfg: dict,
+    evaluations: int,
+    score: tuple[float, float, int],
+    start: str | None = None,
+) -> int:
+    """Copy ``source`` into the zoo with its score, and say so."""
+    from wnchl import zoo
+
     e = zoo.add(
         args.name,
         source,
         strategy=str(cfg.get("es")),
-        evaluations=evaluations + before,
-        test_mean=mean,
-        test_std=std,
-        test_episodes=episodes,
+        evaluations=evaluations,
+        test_mean=score[0],
+        test_std=score[1],
+        test_episodes=score[2],
         start=start,
         directory=Path(args.dir) if args.dir else None,
     )

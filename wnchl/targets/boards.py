@@ -103,6 +103,16 @@ def state_bytes_on(cm: CModel, family: str) -> int:
     return lay.state_bytes(4 if cm.dtype == "float32" else 8, act)
 
 
+def window_hints(cm: CModel) -> list[str]:
+    """What shrinks a WNcHL state: int8 stored activations, a smaller window."""
+    hints = []
+    if cm.model == "wnchl" and cm.activation_dtype != "int8":
+        hints.append("--activation-dtype int8")
+    if cm.model == "wnchl" and (cm.mw or 0) > 1:
+        hints.append("a smaller --mw")
+    return hints
+
+
 def board_fit(cm: CModel, board: str | Board) -> BoardFit:
     """State (RAM) and rule tables (flash) of ``cm`` on ``board``, from the layout."""
     b = get_board(board) if isinstance(board, str) else board
@@ -113,10 +123,7 @@ def board_fit(cm: CModel, board: str | Board) -> BoardFit:
     rules = layout(cm).rule_values * bpv
     hints = []
     if state > t.ram:
-        if cm.activation_dtype != "int8" and cm.model == "wnchl":
-            hints.append("--activation-dtype int8")
-        if cm.model == "wnchl" and (cm.mw or 0) > 1:
-            hints.append("a smaller --mw")
+        hints += window_hints(cm)
         bigger = [
             o.name
             for o in BOARDS.values()

@@ -234,15 +234,12 @@ def measure(cm: CModel, target: Target | str) -> TargetSize:
 def fit_hints(cm: CModel, ts: TargetSize) -> list[str]:
     """What would shrink an export that does not fit: smaller stored activations, integer
     arithmetic (Q7 rules on 8-bit chips), a smaller window, a chip with the room."""
-    hints = []
-    if cm.model == "nchl":
-        hints.append("--model wnchl --mw 2 (no weights stored)")
-    if cm.model == "wnchl" and cm.activation_dtype != "int8":
-        hints.append("--activation-dtype int8")
+    from wnchl.targets.boards import window_hints
+
+    hints = ["--model wnchl --mw 2 (no weights stored)"] if cm.model == "nchl" else []
+    hints += window_hints(cm)
     if cm.arithmetic == "float":
         hints.append("--arithmetic fixed")
-    if cm.model == "wnchl" and (cm.mw or 0) > 1:
-        hints.append("a smaller --mw")
     roomy = [
         t.name
         for t in TARGETS.values()
