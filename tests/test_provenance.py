@@ -56,6 +56,61 @@ def test_a_run_records_where_it_came_from(tmp_path: Path) -> None:
     assert sessions[1]["argv"][:3] == ["wnchl", "train", "--resume"]  # the CLI: its command
 
 
+def test_the_arithmetic_record_names_the_kernels_and_a_changed_one_is_noted_on_resume(
+    tmp_path: Path, capsys
+) -> None:
+    here = provenance.arithmetic()
+    assert here["cpu"] and all(isinstance(x, str) for x in here["blas"] + here["numpy_simd"])
+    assert provenance.arithmetic_change(here, here) is None
+    assert provenance.arithmetic_change(None, here) is None  # a run recorded before this
+    other = dict(here, cpu="Another CPU", blas=["openblas 0.3.31 SkylakeX"])
+    note = provenance.arithmetic_change(other, here)
+    assert note is not None and "\n" not in note
+    assert "Another CPU" in note and "SkylakeX" in note and "BLAS kernels" in note
+    assert "numpy" not in note  # only what differs is named
+    note = provenance.arithmetic_change(dict(here, numpy_simd=["X86_V3", "X86_V4"]), here)
+    assert note is not None and "X86_V4" in note and "BLAS" not in note
+
+    run = tmp_path / "run"
+    train(_cfg(run, gens=2), progress="off")
+    (first,) = provenance.read(run)["sessions"]
+    assert first["arithmetic"] == here  # recorded with the session
+    capsys.readouterr()
+    resume(run, overrides={"gens": 3}, progress="off")
+    assert "note: this run started on" not in capsys.readouterr().err  # same machine
+    data = provenance.read(run)
+    data["sessions"][0]["arithmetic"] = other  # as if it had started on an AVX-512 host
+    (run / "provenance.json").write_text(json.dumps(data))
+    resume(run, overrides={"gens": 4}, progress="off")
+    err = capsys.readouterr().err
+    assert "note: this run started on Another CPU" in err and "SkylakeX" in err
+
+
+@pytest.mark.skipif(platform.machine() != "x86_64", reason="OpenBLAS x86 core names")
+def test_the_arithmetic_record_sees_a_pinned_openblas_kernel(tmp_path: Path) -> None:
+    # The record is read off the loaded libraries, so pinning a kernel (as
+    # docs/reproducibility.md tells) shows in it, and the pinned kernel rounds differently.
+    code = (
+        "import json, numpy as np; from wnchl import provenance; "
+        "r = np.random.default_rng(0); a = r.normal(size=(256, 97)); x = r.normal(size=256); "
+        "print(json.dumps([provenance.arithmetic()['blas'], (x @ a).tobytes().hex()]))"
+    )
+
+    def run(core: str) -> list:
+        env = {**__import__("os").environ, "OPENBLAS_CORETYPE": core}
+        out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True)
+        assert out.returncode == 0, out.stderr.decode()
+        return json.loads(out.stdout)
+
+    (blas_a, bits_a), (blas_b, bits_b) = run("Nehalem"), run("SandyBridge")
+    if not any("openblas" in b for b in blas_a):
+        pytest.skip("numpy is not linked to OpenBLAS here")
+    assert all("Nehalem" in b for b in blas_a if b.startswith("openblas"))
+    assert blas_a != blas_b
+    if "avx" in Path("/proc/cpuinfo").read_text():  # else OpenBLAS falls back to Nehalem
+        assert bits_a != bits_b  # why the record matters: the same product, other bits
+
+
 def test_no_commit_outside_a_checkout_and_a_damaged_file_never_stops_a_run(tmp_path: Path) -> None:
     pkg = tmp_path / "site-packages" / "wnchl"
     pkg.mkdir(parents=True)

@@ -4,8 +4,17 @@ One record per session of the run (the start, then every resume), each with the
 package version, the git commit of the package's checkout (when it runs from one; with
 ``dirty`` when the checkout has uncommitted changes), the command line and working
 directory, the start time (UTC, ISO 8601), the host, the platform and the versions of
-Python, numpy, scipy, pybullet, pymunk, cffi (and gymnasium when installed).
+Python, numpy, scipy, pybullet, pymunk, cffi (and gymnasium when installed), and what
+decides the machine's rounding (:func:`arithmetic`).
 :class:`wnchl.rundir.RunDir` writes it with the run's config, atomically.
+
+Runs are exact per kind of machine, not across kinds: OpenBLAS picks its kernels by CPU
+(an AVX-512 host runs other kernels than an AVX2 one, which sum in another order), and
+numpy dispatches its vector maths (tanh, sin, ...) by CPU too. A run resumed where either
+differs continues deterministically, but no longer bit for bit as it would have where it
+started; :func:`arithmetic_change` says so on resume. Pinning both makes hosts agree
+(docs/reproducibility.md): ``OPENBLAS_CORETYPE`` and ``NPY_DISABLE_CPU_FEATURES``, set
+before Python starts.
 """
 
 from __future__ import annotations
@@ -76,6 +85,63 @@ def command(argv: list[str]) -> Iterator[None]:
         _COMMAND = saved
 
 
+def _cpu_model() -> str:
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def arithmetic() -> dict[str, Any]:
+    """What decides this process's floating-point results beyond the code: the CPU, the
+    BLAS libraries' kernels (threadpoolctl) and numpy's enabled vector-maths targets."""
+    blas: list[str] = []
+    try:
+        import numpy  # noqa: F401 - load the BLAS libraries the models use, to list them
+        import scipy.linalg  # noqa: F401
+        from threadpoolctl import threadpool_info
+
+        for lib in threadpool_info():
+            if lib.get("user_api") == "blas":
+                parts = (lib.get("internal_api"), lib.get("version"), lib.get("architecture"))
+                blas.append(" ".join(str(x) for x in parts if x))
+    except Exception:  # noqa: BLE001 - provenance must never stop a run
+        pass
+    simd: list[str] = []
+    try:
+        from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
+
+        simd = [t for t in __cpu_dispatch__ if __cpu_features__.get(t)]
+    except Exception:  # noqa: BLE001 - an older or newer numpy keeps these elsewhere
+        pass
+    return {"cpu": _cpu_model(), "blas": sorted(set(blas)), "numpy_simd": simd}
+
+
+def arithmetic_change(then: Any, now: dict[str, Any]) -> str | None:
+    """A one-line note when ``now`` (:func:`arithmetic`) would round differently from the
+    record ``then`` (a run's first session); None when they agree or ``then`` is unknown."""
+    if not isinstance(then, dict):
+        return None
+    diffs = []
+    for key, what in (("blas", "BLAS kernels"), ("numpy_simd", "numpy vector targets")):
+        a, b = then.get(key), now.get(key, [])
+        if isinstance(a, list) and a != b:
+            shown = [", ".join(map(str, v)) or "none" for v in (a, list(b))]
+            diffs.append(f"{what} {shown[0]} -> {shown[1]}")
+    if not diffs:
+        return None
+    return (
+        f"note: this run started on {then.get('cpu', 'another CPU')}; here "
+        + "; ".join(diffs)
+        + ": it resumes deterministically, but not bit for bit as it would have there "
+        "(docs/reproducibility.md)"
+    )
+
+
 def session(kind: str, started: datetime | None = None) -> dict[str, Any]:
     """This process's record: ``kind`` is ``"start"`` or ``"resume"``."""
     import wnchl
@@ -92,6 +158,7 @@ def session(kind: str, started: datetime | None = None) -> dict[str, Any]:
         "platform": platform.platform(),
         "python": platform.python_version(),
         "packages": {name: _version(name) for name in PACKAGES},
+        "arithmetic": arithmetic(),
     }
 
 
@@ -118,3 +185,12 @@ def updated(old_text: str | None, record: dict[str, Any], *, fresh: bool) -> str
 def read(run_dir: str | os.PathLike) -> dict[str, Any]:
     """The run's provenance (``{"sessions": [...]}``)."""
     return json.loads((Path(run_dir) / "provenance.json").read_text(encoding="utf-8"))
+
+
+def first_arithmetic(run_dir: str | os.PathLike) -> Any:
+    """The arithmetic record of the run's first session (None: none, or unreadable)."""
+    try:
+        sessions = read(run_dir)["sessions"]
+        return sessions[0].get("arithmetic") if sessions else None
+    except (OSError, ValueError, TypeError, KeyError, AttributeError, IndexError):
+        return None

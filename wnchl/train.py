@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from wnchl import provenance
 from wnchl.checkpoint import Checkpoint, encode, read_checkpoint
 from wnchl.errors import ConfigError, WnchlError
 from wnchl.es import STRATEGIES, make_strategy
@@ -648,6 +649,11 @@ def resume(
         if ck is None:
             return _start(setup, run, progress, callback, start_genome(setup, run.path))
         state, book = ck.state, dict(ck.book)
+        changed = provenance.arithmetic_change(
+            provenance.first_arithmetic(run.path), provenance.arithmetic()
+        )
+        if changed:
+            print(changed, file=sys.stderr)
         _write_config(run, _resolve(setup.cfg, setup.strategy))  # gens may have been extended
         _sync_best(run, book, setup)
         _sync_recommended(run, state, book, setup)

@@ -6,6 +6,12 @@
 # evaluations. Usage:  experiments/learning/continue.sh [WORKERS]   (default 2)
 # (BUDGET=tiny OUT=DIR runs the same sequence as a smoke test: tests/test_learning.py.)
 set -euo pipefail
+# The same BLAS and numpy kernels on AVX2 and AVX-512 machines, so the runs continue bit
+# for bit alike on either (docs/reproducibility.md); only where the CPU can run them.
+if grep -qw avx2 /proc/cpuinfo 2>/dev/null && grep -qw fma /proc/cpuinfo; then
+  export OPENBLAS_CORETYPE=${OPENBLAS_CORETYPE:-Haswell}
+  export NPY_DISABLE_CPU_FEATURES=${NPY_DISABLE_CPU_FEATURES:-X86_V4 AVX512_ICL AVX512_SPR}
+fi
 cd "$(dirname "$0")/../.."
 command -v wnchl >/dev/null || PATH="$PWD/.venv/bin:$PATH"
 W=${1:-2}
