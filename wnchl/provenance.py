@@ -113,9 +113,11 @@ def arithmetic() -> dict[str, Any]:
         pass
     simd: list[str] = []
     try:
-        from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
+        import importlib
 
-        simd = [t for t in __cpu_dispatch__ if __cpu_features__.get(t)]
+        umath = importlib.import_module("numpy._core._multiarray_umath")
+        features = umath.__cpu_features__
+        simd = [t for t in umath.__cpu_dispatch__ if features.get(t)]
     except Exception:  # noqa: BLE001 - an older or newer numpy keeps these elsewhere
         pass
     return {"cpu": _cpu_model(), "blas": sorted(set(blas)), "numpy_simd": simd}
