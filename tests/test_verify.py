@@ -289,22 +289,39 @@ def test_a_chaotic_trained_controller_is_not_failed_by_one_lucky_draw():
     )
 
 
-def test_float64_drift_beyond_the_floor_is_judged_one_step_at_a_time():
-    """zoo:vsr-biped-high-nchl in float64: its free-running C drifts 9.7e-9 from Python
-    over the 3600 steps, 44x the floor of the reordered Python models (2.2e-10; a naive
-    loop implementation drifts 3.0e-10), although from Python's state the C's step
-    agrees to 2e-12. The floor's reorderings change sums, not the update's arithmetic,
-    and the weights (1e3) amplify a one-ulp difference in an update on one trajectory
-    and not the next (this policy's float32 closed loop: 1.8e-10). Set to Python's
-    state each step, the C must agree to 1e-9; a wrong export does not (the sabotage
-    test above fails on both figures)."""
+def test_float64_drift_beyond_the_floor_is_judged_one_step_at_a_time(monkeypatch):
+    """A float64 C can drift from Python far beyond the floor of the reordered Python
+    models when the update's arithmetic differs: the floor's reorderings change sums, not
+    the update, and the weights (1e3) amplify a one-ulp difference in an update on one
+    trajectory and not the next. zoo:vsr-biped-high-nchl drifted 9.7e-9, 44x the floor,
+    while the Python NcHL updated by one BLAS product; since Python runs the export's own
+    update loop (wnchl/models/nchl_update.py) it drifts 3e-10, within it (next test).
+    The case is made here for sure: Python's update is rounded up by one ulp every step
+    (a correct update rounded another way), and the floor comes from unreordered copies
+    of the same Python (0, so the bound is the fixed 1e-9). Set to Python's state each
+    step, the C must still agree to 1e-9, and a wrong export does not (the sabotage test
+    above fails on both figures)."""
     from wnchl import zoo
+    from wnchl.checks import verify as verify_module
+    from wnchl.models import nchl_update
 
+    exact = nchl_update._numpy_update
+
+    def rounded_up(w, *args):
+        exact(w, *args)
+        w[...] = np.nextafter(w, np.inf)
+
+    monkeypatch.setenv("WNCHL_NCHL_KERNEL", "0")
+    monkeypatch.setattr(nchl_update, "_numpy_update", rounded_up)
+    monkeypatch.setattr(
+        verify_module, "floor_controllers", lambda policy, dtype: [policy.controller(dtype)]
+    )
     pol = wnchl.load_policy(zoo.path_of("vsr-biped-high-nchl"))
     rep = verify(pol, episodes=1, dtype="float64", name="zoo_biped")
     assert rep.passed, rep.to_text()
     e = rep.episodes[0]
-    assert e.lockstep_max_abs > max(1e-9, 4 * e.lockstep_floor_max_abs)  # the drift case
+    assert e.lockstep_floor_max_abs == 0
+    assert e.lockstep_max_abs > 1e-9  # the drift case
     assert e.float64_synced_max_abs is not None and e.float64_synced_max_abs <= 1e-9
     assert any("free-running drift" in n for n in rep.notes)
 

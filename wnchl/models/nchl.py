@@ -6,7 +6,8 @@ import numpy as np
 from scipy.linalg import blas
 
 from wnchl.errors import WnchlError
-from wnchl.models.base import U_VARYING, V_VARYING, PlasticBase, role_coefficients, vecmat
+from wnchl.models.base import PlasticBase, vecmat
+from wnchl.models.nchl_update import NetUpdate
 from wnchl.models.options import DEFAULT_OPTIONS, ControllerOptions
 
 # When a batch folds its deferred updates in: layers with at most this many weights use
@@ -28,10 +29,11 @@ class NcHL(PlasticBase):
     """Neuron-centric Hebbian controller (docs/models.md).
 
     ``Δw_ij = ½(η_i + η_j)(A_i a_i + B_j a_j + C_i C_j a_i a_j + D_i D_j)``, applied
-    after the forward pass with this step's activations. A single controller updates a
-    layer with one rank-8 product accumulated in place, ``W += ½ U Vᵀ``, by BLAS gemm
-    with β = 1: no W-sized temporary, half the memory traffic of product-then-add.
-    Each controller's W is stored Fortran-ordered so gemm can write into it.
+    after the forward pass with this step's activations. A single controller updates
+    each layer by the export's own C loop (:mod:`wnchl.models.nchl_update`, or numpy with
+    the same bits), synapse by synapse: the same update as the generated C, whatever the
+    CPU. (A rank-8 BLAS product, ``W += ½ U Vᵀ``, did it until 2026-12-24: its rounding
+    followed the BLAS kernel, and on an AVX2 EPYC it was 10x slower than sgemm.)
 
     Batched, the weights of 40 controllers no longer fit in cache and the update is
     bound by memory traffic, so the updates of F steps are deferred and folded in at
@@ -67,17 +69,19 @@ class NcHL(PlasticBase):
             raise WnchlError(f"flush_every must be a positive integer, got {flush_every!r}")
         self.flush_every = int(flush_every)
         p = self.population
-        # (P, n_in, n_out) views whose per-controller slices are Fortran-contiguous.
-        self._w = [
-            np.empty((p, w.shape[1], w.shape[0]), dtype=self.dtype).transpose(0, 2, 1)
-            for w in self._w0
-        ]
         self._gemm = blas.sgemm if self.dtype == np.float32 else blas.dgemm
-        # In-place gemm needs Fortran-contiguous W slices; scipy would silently copy otherwise.
-        assert all(w[0].flags.f_contiguous for w in self._w)
         if self._flat:
+            # C order (synapse i·n_out + j, as the export): the update loop streams rows.
+            self._w = [np.empty((p, *w.shape), dtype=self.dtype) for w in self._w0]
             self._init_single()
         else:
+            # (P, n_in, n_out) views whose per-controller slices are Fortran-contiguous,
+            # so the deferred fold can gemm into them (scipy would silently copy otherwise).
+            self._w = [
+                np.empty((p, w.shape[1], w.shape[0]), dtype=self.dtype).transpose(0, 2, 1)
+                for w in self._w0
+            ]
+            assert all(w[0].flags.f_contiguous for w in self._w)
             self._init_deferred()
         self.reset()
 
@@ -98,30 +102,27 @@ class NcHL(PlasticBase):
             self._sum[...] = 0
         self._acts, self._pre = [], []
 
-    # --- single controller: one rank-8 gemm per layer and step --------------------------
+    # --- single controller: the export's update loop per layer ----------------------
     def _init_single(self) -> None:
-        # Persistent ½Uᵀ and Vᵀ per layer, (8, n): the constant rows are written once, a
-        # step only rescales the activation-dependent rows. ½ is folded into U.
-        self._one = []
-        for l in range(1, self.net.n_layers + 1):
-            kp, k0, lq, l0 = (c[0].T for c in role_coefficients(self.rules, self.net, l))
-            ut, vt = np.ascontiguousarray(0.5 * k0), np.ascontiguousarray(l0)
-            up = np.ascontiguousarray(0.5 * kp[U_VARYING])
-            vq = np.ascontiguousarray(lq[V_VARYING])
-            self._one.append((self._w[l - 1][0], ut, vt, ut[U_VARYING], vt[V_VARYING], up, vq))
+        cols = tuple(np.ascontiguousarray(self.rules[0, :, k], dtype=self.dtype) for k in range(5))
+        self._one = [w[0] for w in self._w]
+        self._update = NetUpdate(self._one, cols, self.net.neuron_offsets)
 
     def _step1(self, a0: np.ndarray) -> np.ndarray:
-        acts = [a0]
+        # One fresh buffer of every neuron's activation per step (the update reads them
+        # by neuron index); the layer lists are views of it, kept by whoever reads them.
+        off = self.net.neuron_offsets
+        a = np.empty(self.net.n_neurons, dtype=self.dtype)
+        a[: off[1]] = a0
+        acts = [a[: off[1]]]
         pres: list[np.ndarray | None] = [None]
-        for w, *_ in self._one:
+        for l, w in enumerate(self._one, start=1):
             z = acts[-1] @ w
             pres.append(z)
-            acts.append(self._act(z))
-        gemm = self._gemm
-        for l, (w, ut, vt, ut_var, vt_var, up, vq) in enumerate(self._one):
-            np.multiply(acts[l], up, out=ut_var)
-            np.multiply(acts[l + 1], vq, out=vt_var)
-            gemm(1.0, ut.T, vt.T, beta=1.0, c=w, trans_b=True, overwrite_c=True)
+            y = a[off[l] : off[l + 1]]
+            y[...] = self._act(z)
+            acts.append(y)
+        self._update(a)
         self._acts, self._pre = acts, pres
         return acts[-1]
 
