@@ -183,3 +183,43 @@ def test_killing_a_run_ends_its_workers_quietly(tmp_path: Path) -> None:
     assert time.time() - t0 < 5, "the workers outlived their parent"
     assert "Traceback" not in err and "BrokenPipeError" not in err, err
     RunDir.open(out).close()  # and nobody holds the run's lock
+
+
+def test_sigterm_stops_a_run_as_ctrl_c_does_exit_143(tmp_path: Path) -> None:
+    # kill, timeout and batch schedulers stop with SIGTERM: the run writes its checkpoint
+    # (every logged generation in it), says how to resume, its workers end, and the
+    # resumed run logs exactly what an uninterrupted one does.
+    from wnchl.checkpoint import read_checkpoint
+
+    out = tmp_path / "run"
+    argv = ["train", *TOY, "--task-arg", "steps=1500", "--pop", "16", "--gens", "40"]
+    code = "import sys; from wnchl.cli import main; sys.exit(main(sys.argv[1:]))"
+    proc = subprocess.Popen(
+        [sys.executable, "-c", code, *argv, "--workers", "2", "--out", str(out)],
+        env=ENV,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.time() + 120
+    while not ((out / "log.jsonl").exists() and len(read_log(out)) >= 2):
+        assert time.time() < deadline and proc.poll() is None
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGTERM)
+    t0 = time.time()
+    err = proc.stderr.read()  # EOF once the parent and its workers are gone
+    assert proc.wait(timeout=30) == 143, err
+    assert time.time() - t0 < 10, "the stop waited for the run (or the workers lingered)"
+    assert "Traceback" not in err and "Continue with: wnchl train --resume" in err, err
+    logged = len(read_log(out))
+    assert 2 <= logged < 40
+    assert read_checkpoint(out).state.generation == logged  # nothing logged is lost
+    RunDir.open(out).close()  # the lock is released
+    gens = str(logged + 2)
+    assert main(["train", "--resume", str(out), "--gens", gens, "--progress", "off"]) == 0
+    full = tmp_path / "full"
+    assert main([*argv, "--gens", gens, "--out", str(full)]) == 0
+    strip = ("wall_time", "gen_time")
+    assert [{k: v for k, v in r.items() if k not in strip} for r in read_log(out)] == [
+        {k: v for k, v in r.items() if k not in strip} for r in read_log(full)
+    ], "the resumed run differs from an uninterrupted one"

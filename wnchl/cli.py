@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import importlib
 import os
+import signal
 import sys
 
 from wnchl.errors import WnchlError
@@ -55,18 +56,45 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (``kill``, ``timeout``, a batch scheduler's stop) stops a command as Ctrl-C
+    does: a training run writes its checkpoint and says how to resume it."""
+
+
+_TERMINATED = [False]  # set by the handler: a command that caught the stop returns 130
+
+
+def _on_sigterm(signum: int, frame: object) -> None:
+    _TERMINATED[0] = True
+    raise Terminated
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Run one command; user mistakes -> one line and exit 2, Ctrl-C -> exit 130."""
+    """Run one command; user mistakes -> one line and exit 2, Ctrl-C -> exit 130,
+    SIGTERM -> the same clean stop and exit 143 (128 + SIGTERM, as a shell reports it)."""
     name = ["wnchl"]
+    _TERMINATED[0] = False
+    previous = signal.getsignal(signal.SIGTERM)
     try:
-        return _run(argv, name)
+        signal.signal(signal.SIGTERM, _on_sigterm)
+        installed = True
+    except ValueError:  # main() called from a thread other than the main one
+        installed = False
+    try:
+        rc = _run(argv, name)
     except KeyboardInterrupt:  # at any point, also while the command modules import
-        print(f"{' '.join(name)}: interrupted", file=sys.stderr)
-        return 130
+        word = "terminated" if _TERMINATED[0] else "interrupted"
+        print(f"{' '.join(name)}: {word}", file=sys.stderr)
+        rc = 130
     except BrokenPipeError:  # `wnchl params | head -1`: the reader left; say nothing more
         with contextlib.suppress(OSError):
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return 141
+        rc = 141
+    finally:
+        if installed:  # (None: a handler not set from Python; the default is the nearest)
+            signal.signal(signal.SIGTERM, signal.SIG_DFL if previous is None else previous)
+    # A command that stops cleanly (train: checkpoint written) catches the stop itself.
+    return 143 if rc == 130 and _TERMINATED[0] else rc
 
 
 def _run(argv: list[str] | None, name: list[str]) -> int:

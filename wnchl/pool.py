@@ -43,6 +43,9 @@ def _init(init: Callable[..., Any], args: tuple[Any, ...]) -> None:
     global _STATE
     # Ctrl-C goes to the whole process group; the parent alone handles it.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # A forked worker inherits the CLI's SIGTERM handler (a clean stop of the parent);
+    # terminate() ends workers with SIGTERM, which must simply end them.
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     die_with_parent()
     single_thread_blas()
     _STATE = init(*args)
