@@ -193,6 +193,34 @@ def test_wandb_offline_logs_the_same_records(tmp_path: Path, monkeypatch) -> Non
         assert json.dumps(r["mean"]).encode() in data
 
 
+def test_wandb_that_cannot_start_is_one_line_and_the_run_resumes_without_it(
+    tmp_path: Path, monkeypatch, capsys
+) -> None:
+    wandb = pytest.importorskip(
+        "wandb", reason="the W&B extra is not installed: pip install 'wnchl[wandb]'"
+    )
+
+    def no_login(**kwargs: object) -> None:  # what wandb.init raises without an API key
+        raise wandb.errors.UsageError("No API key configured. Use `wandb login` to log in.")
+
+    monkeypatch.setattr(wandb, "init", no_login)
+    run = tmp_path / "run"
+    args = ["train", "--task", "toy-target", "--plugin", "test_es_toytask", "--pop", "6"]
+    args += ["--gens", "3", "--progress", "off"]
+    assert main([*args, "--out", str(run), "--wandb"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "No API key configured" in err, err
+    assert f"wnchl train --resume {run}" in err
+    # The run kept its first checkpoint; --no-wandb resumes it, with the same results.
+    assert main(["train", "--resume", str(run), "--no-wandb", "--progress", "off"]) == 0
+    assert json.loads((run / "config.json").read_text())["wandb"] is False
+    assert main([*args, "--out", str(tmp_path / "plain")]) == 0
+    strip = ("wall_time", "gen_time")
+    assert [{k: v for k, v in r.items() if k not in strip} for r in read_log(run)] == [
+        {k: v for k, v in r.items() if k not in strip} for r in read_log(tmp_path / "plain")
+    ]
+
+
 def test_a_missing_tracker_package_is_a_one_line_error_before_training(
     tmp_path: Path, monkeypatch
 ) -> None:

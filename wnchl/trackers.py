@@ -22,7 +22,12 @@ import os
 from pathlib import Path
 from typing import Any
 
-from wnchl.errors import ConfigError
+from wnchl.errors import ConfigError, WnchlError
+
+
+class TrackerError(WnchlError):
+    """A tracker that cannot start (W&B without a login, ...): one line, the run kept."""
+
 
 FITNESS_KEYS = ("best", "mean", "std", "min", "best_so_far")
 TIME_KEYS = ("gen_time", "wall_time")
@@ -78,15 +83,24 @@ class WandB:
 
         first = read(run_dir)["sessions"][0]
         seed = f"{Path(run_dir).resolve()}|{first['host']}|{first['started']}"
-        self.run = wandb.init(
-            project=os.environ.get("WANDB_PROJECT", "wnchl"),
-            name=Path(run_dir).name,
-            id=hashlib.sha256(seed.encode()).hexdigest()[:16],
-            resume="allow",
-            dir=str(run_dir),
-            config=config,
-            reinit="create_new",
-        )
+        try:
+            self.run = wandb.init(
+                project=os.environ.get("WANDB_PROJECT", "wnchl"),
+                name=Path(run_dir).name,
+                id=hashlib.sha256(seed.encode()).hexdigest()[:16],
+                resume="allow",
+                dir=str(run_dir),
+                config=config,
+                reinit="create_new",
+            )
+        except Exception as exc:  # noqa: BLE001 - no login, no network, a bad project...
+            # The run directory already holds its first checkpoint: say how to go on.
+            reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise TrackerError(
+                f"--wandb: {reason} (`wandb login`, or WANDB_MODE=offline to keep it in "
+                f"RUN/wandb); the run is resumable: wnchl train --resume {run_dir} "
+                "[--no-wandb]"
+            ) from None
 
     def log(self, record: dict[str, Any]) -> None:
         self.run.log({tag(k): v for k, v in scalars(record).items()}, step=int(record["gen"]))

@@ -122,13 +122,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         p.add_argument(flag, type=typ, default=None, help=help_, choices=_CHOICES.get(flag))
     p.add_argument(
         "--tensorboard",
-        action="store_true",
+        action=argparse.BooleanOptionalAction,
         default=None,
         help="also log each generation to RUN/tensorboard (pip install 'wnchl[tensorboard]')",
     )
     p.add_argument(
         "--wandb",
-        action="store_true",
+        action=argparse.BooleanOptionalAction,
         default=None,
         help="also log each generation to Weights & Biases (pip install 'wnchl[wandb]'; "
         "WANDB_MODE=offline keeps it in RUN/wandb)",
@@ -232,7 +232,7 @@ def run(args: argparse.Namespace) -> int:
         result = train(cfg, progress=args.progress)
     if result.interrupted:
         print(
-            f"interrupted after generation {result.generations}; checkpoint written. "
+            f"interrupted after {result.generations} generation(s); checkpoint written. "
             f"Continue with: wnchl train --resume {result.run_dir}",
             file=sys.stderr,
         )
