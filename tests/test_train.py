@@ -146,6 +146,18 @@ def test_max_evals_is_a_budget_in_episodes(
     assert cfg["max_evals"] == budget and cfg["gens"] is None
 
 
+def test_a_budget_below_one_generation_is_refused_before_the_run_exists(
+    tmp_path: Path,
+) -> None:
+    # pop 6 x 2 episodes = 12 evaluations: 11 would stop before generation 0, with nothing
+    # trained and no best.policy, yet "done".
+    with pytest.raises(ConfigError, match=r"max_evals 11 is less than one generation.*= 12"):
+        train(_cfg(tmp_path / "r", pop=6, gens=None, max_evals=11, episodes=2), progress="off")
+    assert not (tmp_path / "r").exists()
+    train(_cfg(tmp_path / "r", pop=6, gens=None, max_evals=12, episodes=2), progress="off")
+    assert len(read_log(tmp_path / "r")) == 1
+
+
 def test_a_budget_extended_on_resume_equals_the_larger_budget(tmp_path: Path) -> None:
     train(_cfg(tmp_path / "full", es="pgpe", pop=6, gens=None, max_evals=60), progress="off")
     train(_cfg(tmp_path / "part", es="pgpe", pop=6, gens=None, max_evals=25), progress="off")

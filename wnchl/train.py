@@ -501,6 +501,12 @@ def _setup(cfg: TrainConfig) -> _Setup:
     dim = wnchl.genome_size(cfg.model, tuple(task.sizes), pkw["eta"] is not None)
     wnchl.policy_from_genome(np.zeros(dim), **pkw)  # fail here, not in a worker, on bad settings
     strategy = make_strategy(cfg.es, dim=dim, **cfg.strategy_params())
+    first = strategy.popsize * cfg.episodes  # the first generation's evaluations
+    if cfg.max_evals is not None and cfg.max_evals < first:
+        raise ConfigError(
+            f"max_evals {cfg.max_evals} is less than one generation ({strategy.popsize} "
+            f"genomes x {cfg.episodes} episode(s) = {first} evaluations): nothing would train"
+        )
     return _Setup(cfg, spec, pkw, dim, strategy)
 
 
