@@ -74,6 +74,13 @@ def check_name(name: str) -> str:
         raise ExportError(f"name {name!r} is reserved in C (leading __ or _ + capital)")
     if name.lower() in _STD_HEADERS:
         raise ExportError(f"name {name!r} would shadow the header <{name}.h>")
+    if name.lower() == "wnchl" or name.lower().startswith("wnchl_"):
+        # The runtime's namespace: its headers (wnchl_kernel_float.h, ...) and the WNCHL_
+        # macros the kernel reads; `--name wnchl` redefined WNCHL_N_IN.
+        raise ExportError(
+            f"name {name!r}: names beginning with wnchl belong to the C runtime (its "
+            "headers and WNCHL_ macros); choose another, e.g. ctrl_" + name
+        )
     if name.lower() in _RUNTIME_FILES:
         raise ExportError(f"name {name!r} collides with a runtime file of target builds")
     if len(name) > 48:

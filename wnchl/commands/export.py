@@ -104,9 +104,10 @@ def run(args: argparse.Namespace) -> int:
     check_name(args.name)
     target = None
     if args.target:
-        from wnchl.targets import check_cmodel, get_target, require
+        from wnchl.targets import check_cmodel, check_dtype, get_target, require
 
         target = get_target(args.target)
+        check_dtype(args.dtype, target)  # before writing anything, as the toolchain is
         require(target)  # no toolchain: say which packages, before writing anything
     from wnchl.zoo import policy_file
 

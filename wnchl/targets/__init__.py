@@ -16,6 +16,7 @@ from wnchl.targets.registry import (
     Target,
     TargetError,
     check_cmodel,
+    check_dtype,
     get_target,
     require,
 )
@@ -37,6 +38,7 @@ __all__ = [
     "TargetRun",
     "TargetSize",
     "check_cmodel",
+    "check_dtype",
     "check_fit",
     "fit_hints",
     "get_target",

@@ -207,12 +207,17 @@ def _have_libsimavr() -> bool:
     )
 
 
-def check_cmodel(cm: CModel, target: Target) -> None:
-    """Refuse an export the target cannot run as built (float64 where double is 32-bit)."""
-    if cm.dtype == "float64" and not target.float64_ok:
+def check_dtype(dtype: str, target: Target) -> None:
+    """Refuse a real type the target cannot run as built (float64 where double is 32-bit)."""
+    if dtype == "float64" and not target.float64_ok:
         raise TargetError(
             f"float64 is not available on {target.name} ({target.note}); use --dtype float32"
         )
+
+
+def check_cmodel(cm: CModel, target: Target) -> None:
+    """Refuse an export the target cannot run as built (:func:`check_dtype`)."""
+    check_dtype(cm.dtype, target)
 
 
 def runtime_files(target: Target) -> dict[str, str]:
