@@ -65,7 +65,17 @@ def test_issue_cases_are_one_line_errors(run: Path, tmp_path: Path, capsys) -> N
         ),
         (["export", policy, "--name", "startup", "--out", o], "collides with a runtime file"),
         (["eval", policy, "--workers", "100000"], "--workers must be in [1, "),
+        # Found by hand (2026-12-24): each used to fail late, or not at all.
+        (["export", policy, "--name", "wnchl", "--out", o], "belong to the C runtime"),
+        (
+            ["export", policy, "--dtype", "float64", "--target", "cortex-m4", "--out", o],
+            "float64 is not available on cortex-m4",
+        ),
+        (["train", *TOY, "--pop", "6", "--max-evals", "5", "--out", o], "less than one gen"),
     ]
+    if Path("/proc/self").exists():  # a directory no file can be made in, before the work
+        cases.append((["eval", policy, "--json", "/proc/x"], "cannot write in /proc"))
+        cases.append((["export", policy, "--out", "/proc/x/y"], "cannot write in /proc"))
     for argv, message in cases:
         assert message in _error(capsys, argv), argv
     assert not os.path.exists(o)

@@ -92,7 +92,18 @@ def test_zoo_add_list_json_and_zoo_names_as_policy_paths(
     # Replacing an entry keeps one of that name, in its place; unknown names are
     # one-line errors.
     assert main(["zoo", "add", "ant-medium-wnchl2b", str(run), "--fresh", "0"]) == 0
-    assert main(["zoo", "add", "ant-medium-wnchl2", str(run), "--fresh", "0"]) == 0
+    capsys.readouterr()
+    # An existing name is refused before any scoring (--fresh 5 would run episodes
+    # first), and nothing changes; --replace replaces it.
+    before = (zdir / "ant-medium-wnchl2.policy").read_bytes(), (zdir / "index.json").read_text()
+    assert main(["zoo", "add", "ant-medium-wnchl2", str(run), "--fresh", "5"]) == 2
+    err = capsys.readouterr()
+    assert "zoo:ant-medium-wnchl2 exists" in err.err and "--replace" in err.err
+    assert err.out == "" and err.err.count("\n") == 1
+    after = (zdir / "ant-medium-wnchl2.policy").read_bytes(), (zdir / "index.json").read_text()
+    assert after == before
+    args = ["zoo", "add", "ant-medium-wnchl2", str(run), "--fresh", "0", "--replace"]
+    assert main(args) == 0
     assert zoo.names() == ["ant-medium-wnchl2", "ant-medium-wnchl2b"]
     capsys.readouterr()
     assert main(["eval", "zoo:nope"]) == 2
@@ -197,5 +208,5 @@ def test_zoo_add_of_a_warm_started_train_run_scores_it_afresh_and_counts_its_sta
     capsys.readouterr()
     assert main(["zoo"]) == 0 and "; warm start" in capsys.readouterr().out
     # A train run has no held-out score to fall back on.
-    assert main(["zoo", "add", "toy-w2", str(tmp_path / "b"), "--fresh", "0"]) == 2
+    assert main(["zoo", "add", "toy-w3", str(tmp_path / "b"), "--fresh", "0"]) == 2
     assert "--fresh" in capsys.readouterr().err

@@ -61,7 +61,20 @@ def check_output_file(path: str | os.PathLike, flag: str) -> Path:
     what = protected(p)
     if what is not None:
         raise OutputError(f"{flag} {p} would overwrite {what}; choose another file")
+    _probe(p.resolve().parent, f"{flag} {p}")
     return p
+
+
+def _probe(directory: Path, what: str) -> None:
+    """Create and remove a file in ``directory`` now, so an unwritable place (read-only,
+    /proc, no permission) is an error before the work, not after it."""
+    import tempfile
+
+    try:
+        with tempfile.NamedTemporaryFile(dir=directory, prefix=".wnchl-probe-"):
+            pass
+    except OSError as exc:
+        raise OutputError(f"{what}: cannot write in {directory} ({exc.strerror})") from None
 
 
 def check_output_dir(directory: str | os.PathLike, flag: str, names: Iterable[str]) -> Path:
@@ -75,6 +88,11 @@ def check_output_dir(directory: str | os.PathLike, flag: str, names: Iterable[st
         what = protected(d / name)
         if what is not None:
             raise OutputError(f"{flag} {d}: writing {name} would overwrite {what}")
+    existing = d.resolve()
+    while not existing.exists():  # the directory is made later: its nearest ancestor
+        existing = existing.parent
+    if existing.is_dir():
+        _probe(existing, f"{flag} {d}")
     return d
 
 

@@ -43,6 +43,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "run_dir", help="a run directory of `wnchl experiment learning` or `wnchl train`"
     )
     a.add_argument("--dir", default=None, help="zoo directory (default: the package's)")
+    a.add_argument("--replace", action="store_true", help="replace an entry of the same name")
     a.add_argument(
         "--fresh",
         type=int,
@@ -56,8 +57,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def _add(args: argparse.Namespace) -> int:
     import wnchl
+    from wnchl import zoo
     from wnchl.experiments.marks import BEST_TESTED, RECOMMENDED, read_scores
 
+    # The name and the place first: scoring afresh can take minutes.
+    zoo.check_add(args.name, Path(args.dir) if args.dir else None, replace=args.replace)
     run = Path(args.run_dir)
     scores = read_scores(run)
     if not scores and (run / "config.json").exists() and (run / "checkpoint.npz").exists():

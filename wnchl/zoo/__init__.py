@@ -93,6 +93,27 @@ def public(e: dict[str, Any]) -> dict[str, Any]:
     return {k: e[k] for k in KEYS}
 
 
+def check_add(name: str, directory: Path | None = None, *, replace: bool = False) -> Path:
+    """The zoo directory ``add`` would write ``name`` into, checked before any scoring:
+    a valid name, a directory that is one (or can be made), and no entry of that name
+    unless ``replace`` (a shipped policy is not overwritten by accident)."""
+    from wnchl.outputs import check_output_dir
+
+    if not _NAME.fullmatch(name):
+        raise WnchlError(f"zoo name {name!r}: lowercase letters, digits, '.' and '-' only")
+    directory = directory or zoo_dir()
+    check_output_dir(directory, "--dir", [INDEX])
+    if not replace and (
+        any(x["name"] == name for x in entries(directory))
+        or (directory / f"{name}.policy").exists()
+    ):
+        raise WnchlError(
+            f"zoo:{name} exists in {directory}; pass --replace to replace it, or choose "
+            "another name"
+        )
+    return directory
+
+
 def add(
     name: str,
     policy_path: Path,
@@ -110,11 +131,10 @@ def add(
     names the policy a warm-started run began from (kept in the index, not in --json)."""
     import wnchl
 
-    if not _NAME.fullmatch(name):
-        raise WnchlError(f"zoo name {name!r}: lowercase letters, digits, '.' and '-' only")
     if not all(math.isfinite(v) for v in (test_mean, test_std)):
         raise WnchlError("zoo: the test score must be finite")
-    directory = directory or zoo_dir()
+    directory = check_add(name, directory, replace=True)
+    directory.mkdir(parents=True, exist_ok=True)
     policy = wnchl.load_policy(policy_path)
     if not policy.task:
         raise WnchlError(f"{policy_path} does not record its task")
