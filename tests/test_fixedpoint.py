@@ -182,6 +182,23 @@ def test_fixed_arithmetic_needs_integer_activations():
         to_cmodel(p, arithmetic="fixed", dtype="float64")
 
 
+def test_naming_a_policys_own_arithmetic_keeps_its_activation_storage():
+    import dataclasses
+
+    from wnchl.policy import arithmetic_of
+
+    p = random_policy("wnchl")
+    trained = dataclasses.replace(p, meta={"arithmetic": "float", "activation_dtype": "int16"})
+    assert arithmetic_of(trained) == ("float", "int16")
+    # `--arithmetic float` used to mean float storage: another controller than the trained one.
+    assert arithmetic_of(trained, "float") == ("float", "int16")
+    assert arithmetic_of(trained, "float", "float") == ("float", "float")  # asked for
+    assert arithmetic_of(trained, "fixed") == ("fixed", "int8")  # another arithmetic
+    fixed16 = dataclasses.replace(p, meta={"arithmetic": "fixed", "activation_dtype": "int16"})
+    assert arithmetic_of(fixed16, "fixed") == ("fixed", "int16")
+    assert arithmetic_of(fixed16, "float") == ("float", "float")
+
+
 # ---- C: bit-identical to Python, host and every emulated target ----------------------
 
 CASES = [  # (model, sizes, mw, input activation)

@@ -151,11 +151,18 @@ def arithmetic_of(
     """(arithmetic, activation dtype) to run ``policy`` in: the ones given, else the ones
     it was trained with (``meta``, written by ``wnchl train``), else float."""
     meta = policy.meta if isinstance(policy.meta, dict) else {}
+    stored = meta.get("arithmetic")
+    stored = stored if isinstance(stored, str) and stored in ARITHMETICS else "float"
     if arithmetic is None:
-        stored = meta.get("arithmetic")
-        arithmetic = stored if isinstance(stored, str) and stored in ARITHMETICS else "float"
-        if activation_dtype is None and isinstance(meta.get("activation_dtype"), str):
-            activation_dtype = meta["activation_dtype"]
+        arithmetic = stored
+    # Naming the arithmetic the policy was trained in keeps its activation storage too
+    # (`--arithmetic float` on an int16-trained policy is that policy, not a float one).
+    if (
+        arithmetic == stored
+        and activation_dtype is None
+        and isinstance(meta.get("activation_dtype"), str)
+    ):
+        activation_dtype = meta["activation_dtype"]
     choose("arithmetic", arithmetic, ARITHMETICS)
     adt = default_activation_dtype(arithmetic, activation_dtype)
     choose("activation dtype", adt, ACTIVATION_DTYPES)
