@@ -172,6 +172,8 @@ def _with_meta(data: bytes, edit) -> bytes:
         (lambda d: _with_meta(d, lambda m: m["state"].update(dim=10**12)), "expected float64"),
         (lambda d: _with_meta(d, lambda m: m["book"].update(evaluations=-1)), ">= 0"),
         (lambda d: _with_meta(d, lambda m: m["state"].update(sneaky=1)), "unknown state fields"),
+        (lambda d: _with_meta(d, lambda m: m["state"].update(generation=-5)), "'generation'.*>= 0"),
+        (lambda d: _with_meta(d, lambda m: m["state"].update(sigma=-0.1)), "'sigma'.*positive"),
     ],
 )
 def test_forged_checkpoints_fail_with_one_line_errors(forge, message: str) -> None:

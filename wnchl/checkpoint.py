@@ -222,7 +222,14 @@ def _read_state(meta: dict, sizes: dict, array: Any, bad: Any) -> Any:
             continue
         if f.name not in scalars:
             raise bad(f"state field {f.name!r} is missing")
-        values[f.name] = _check_scalar(f"state field {f.name!r}", scalars[f.name], ann, bad)
+        v = _check_scalar(f"state field {f.name!r}", scalars[f.name], ann, bad)
+        # A hand-edited or damaged count or step size would resume into an IndexError or
+        # a search that runs backwards.
+        if f.name == "generation" and v < 0:
+            raise bad(f"state field 'generation' must be >= 0, got {v}")
+        if f.name == "sigma" and isinstance(v, float) and not (0.0 < v < math.inf):
+            raise bad(f"state field 'sigma' must be a positive number, got {v}")
+        values[f.name] = v
     return cls(**values)
 
 
