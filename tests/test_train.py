@@ -443,3 +443,23 @@ def test_one_generation_on_a_real_preset(tmp_path: Path) -> None:
     res = train(cfg, progress="off")
     assert res.generations == 1 and np.isfinite(res.best_fitness)
     assert read_log(tmp_path / "real")[0]["env_steps"] <= 4 * 30
+
+
+def test_a_hand_edited_config_toml_is_noted_on_resume_and_the_checkpoint_wins(
+    tmp_path: Path, capsys
+) -> None:
+    run = tmp_path / "r"
+    train(_cfg(run, gens=2), progress="off")
+    toml = run / "config.toml"
+    toml.write_text(toml.read_text().replace("pop = 12", "pop = 6"))
+    resume(run, overrides={"gens": 3}, progress="off")
+    err = capsys.readouterr().err
+    assert "config.toml was edited (pop = 6 there, 12 here)" in err, err
+    assert "pop = 12" in toml.read_text()  # rewritten from the checkpoint
+    toml.write_text(toml.read_text() + "garbage = [\n")
+    resume(run, overrides={"gens": 4}, progress="off")
+    assert "config.toml is not valid TOML" in capsys.readouterr().err
+    resume(run, overrides={"gens": 5}, progress="off")  # an untouched file: nothing said
+    assert capsys.readouterr().err == ""
+    train(_cfg(tmp_path / "full", gens=5), progress="off")
+    assert _strip(read_log(run)) == _strip(read_log(tmp_path / "full"))

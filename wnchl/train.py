@@ -461,6 +461,29 @@ def _resolve(cfg: TrainConfig, strategy: Any) -> dict[str, Any]:
     return d
 
 
+def _edited_config(run_dir: Path, resolved: dict[str, Any]) -> str | None:
+    """A one-line note when the run's config.toml no longer says what the checkpoint
+    does (edited by hand): the resume follows the checkpoint and rewrites the file."""
+    path = run_dir / CONFIG_TOML
+    try:
+        saved = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        return None
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return f"note: {path} is not valid TOML; the resume follows the checkpoint and rewrites it"
+    ignore = set(EXECUTION_KEYS) | set(LIMIT_KEYS)
+    keys = sorted(k for k in set(saved) | set(resolved) if k not in ignore)
+    diff = [k for k in keys if saved.get(k) != resolved.get(k)]
+    if not diff:
+        return None
+    shown = ", ".join(f"{k} = {saved.get(k)!r} there, {resolved.get(k)!r} here" for k in diff[:3])
+    return (
+        f"note: {path} was edited ({shown}{', ...' if len(diff) > 3 else ''}); a resume "
+        "continues the run as it began and rewrites the file (a changed setting is a new "
+        "run: --init-policy RUN starts one from its best)"
+    )
+
+
 def _write_config(run: RunDir, resolved: dict[str, Any]) -> None:
     run.write_config(json.dumps(resolved, indent=2) + "\n", to_toml(resolved))
 
@@ -660,7 +683,11 @@ def resume(
         )
         if changed:
             print(changed, file=sys.stderr)
-        _write_config(run, _resolve(setup.cfg, setup.strategy))  # gens may have been extended
+        resolved = _resolve(setup.cfg, setup.strategy)
+        edited = _edited_config(run.path, resolved)
+        if edited:
+            print(edited, file=sys.stderr)
+        _write_config(run, resolved)  # gens may have been extended
         _sync_best(run, book, setup)
         _sync_recommended(run, state, book, setup)
         run.start_log(state.generation)
