@@ -72,6 +72,11 @@ def test_issue_cases_are_one_line_errors(run: Path, tmp_path: Path, capsys) -> N
             "float64 is not available on cortex-m4",
         ),
         (["train", *TOY, "--pop", "6", "--max-evals", "5", "--out", o], "less than one gen"),
+        (["params", "--mw", "10001"], "--mw must be in [1, 10000]"),
+        (
+            ["train", "--task", "gym:Pendulum-v1", "--task-arg", "hidden=true", "--out", o],
+            "hidden must be an int or a list of ints, got True",
+        ),
     ]
     if Path("/proc/self").exists():  # a directory no file can be made in, before the work
         cases.append((["eval", policy, "--json", "/proc/x"], "cannot write in /proc"))

@@ -6,6 +6,7 @@ import argparse
 
 from wnchl.commands.flags import add_json, emit_json
 from wnchl.errors import WnchlError
+from wnchl.limits import check_mw
 from wnchl.nets import PAPER_TABLE1, param_counts, table1
 from wnchl.outputs import check_output_file
 
@@ -44,8 +45,7 @@ def _kb(b: int) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.mw < 1:
-        raise WnchlError(f"--mw must be >= 1, got {args.mw}")
+    check_mw(args.mw, "--mw")  # the same bound as train / export
     if args.bytes_per_value < 1:
         raise WnchlError(f"--bytes must be >= 1, got {args.bytes_per_value}")
     if args.sizes:

@@ -117,7 +117,9 @@ def _hidden_sizes(hidden: int | Sequence[int] | None, name: str) -> tuple[int, .
         hidden = 16
     try:
         layers = (hidden,) if isinstance(hidden, int | np.integer) else tuple(hidden)
-        if isinstance(hidden, str) or not all(int(h) == h for h in layers):
+        if isinstance(hidden, str) or not all(
+            int(h) == h and not isinstance(h, bool | np.bool_) for h in layers
+        ):  # `--task-arg hidden=true` is not a layer of 1
             raise TypeError
     except (TypeError, ValueError):
         raise WnchlError(
