@@ -83,6 +83,11 @@ def test_issue_cases_are_one_line_errors(run: Path, tmp_path: Path, capsys) -> N
         cases.append((["export", policy, "--out", "/proc/x/y"], "cannot write in /proc"))
     for argv, message in cases:
         assert message in _error(capsys, argv), argv
+    # A usage error names its command (argparse exits itself), extra arguments too.
+    with pytest.raises(SystemExit) as stop:
+        main(["eval", policy, policy])
+    err = capsys.readouterr().err
+    assert stop.value.code == 2 and err == f"wnchl eval: error: unrecognized arguments: {policy}\n"
     assert not os.path.exists(o)
     cap = WORKERS_PER_CORE * cores()
     err = _error(capsys, ["train", *TOY, "--workers", "100000", "--out", o])
@@ -116,6 +121,11 @@ def test_output_flags_never_overwrite_run_files(run: Path, tmp_path: Path, capsy
     ]
     for argv, message in cases:
         assert message in _error(capsys, argv), argv
+    # A usage error names its command (argparse exits itself), extra arguments too.
+    with pytest.raises(SystemExit) as stop:
+        main(["eval", policy, policy])
+    err = capsys.readouterr().err
+    assert stop.value.code == 2 and err == f"wnchl eval: error: unrecognized arguments: {policy}\n"
     link = tmp_path / "link.json"
     link.symlink_to(run / "checkpoint.npz")
     assert "a checkpoint" in _error(capsys, ["eval", str(run), "--json", str(link)])

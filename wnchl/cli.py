@@ -98,8 +98,14 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _run(argv: list[str] | None, name: list[str]) -> int:
+    import argparse
+
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, extra = parser.parse_known_args(argv)
+    if extra:  # say it in the command's name (`wnchl eval: error: ...`), as its own errors
+        commands = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+        where = commands.choices.get(getattr(args, "command", None) or "", parser)
+        where.error(f"unrecognized arguments: {' '.join(extra)}")
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
