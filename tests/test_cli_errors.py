@@ -73,6 +73,8 @@ def test_issue_cases_are_one_line_errors(run: Path, tmp_path: Path, capsys) -> N
         ),
         (["train", *TOY, "--pop", "6", "--max-evals", "5", "--out", o], "less than one gen"),
         (["params", "--mw", "10001"], "--mw must be in [1, 10000]"),
+        (["eval", str(tmp_path)], "a directory without best.policy"),
+        (["export", str(tmp_path), "--out", o], "a directory without best.policy"),
         (
             ["train", "--task", "gym:Pendulum-v1", "--task-arg", "hidden=true", "--out", o],
             "hidden must be an int or a list of ints, got True",

@@ -9,7 +9,6 @@ rollouts; ``--model wnchl --mw M`` converts an NcHL policy to WNcHL first (RQ2).
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -55,12 +54,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def load_agent(spec: str, task_name: str | None) -> tuple[Any, str]:
     """(policy or baseline, task name) from a POLICY argument."""
     import wnchl
-    from wnchl.zoo import resolve
+    from wnchl.zoo import policy_file, resolve
 
     spec = resolve(spec)  # zoo:NAME -> its file
-    path = Path(spec)
-    if path.is_dir():
-        path = path / "best.policy"
+    path = policy_file(spec)  # a run directory -> its best.policy
     if path.exists():
         pol = wnchl.load_policy(path)
         name = task_name or pol.task

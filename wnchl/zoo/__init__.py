@@ -83,8 +83,13 @@ def resolve(spec: str) -> str:
 def policy_file(spec: str) -> Path:
     """A POLICY argument's file: a policy file, a run directory's best.policy, or zoo:NAME."""
     path = Path(resolve(spec))
-    if path.is_dir() and (path / "best.policy").exists():
-        return path / "best.policy"
+    if path.is_dir():
+        if (path / "best.policy").exists():
+            return path / "best.policy"
+        raise WnchlError(
+            f"{path}: a directory without best.policy (not a run directory, or a run that "
+            "has not finished a generation); give a .policy file"
+        )
     return path
 
 
