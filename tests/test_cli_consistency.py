@@ -10,7 +10,7 @@ import re
 import subprocess
 import sys
 import time
-from dataclasses import fields
+from dataclasses import MISSING, fields
 from importlib.metadata import version
 from pathlib import Path
 
@@ -39,9 +39,13 @@ def _effective_default(command: str, action: argparse.Action) -> object:
     """What a flag means when not given: train's flags default to None on the command
     line (so a config file can set them) and take TrainConfig's defaults."""
     if command == "train" and action.default is None:
-        cfg = {f.name: f.default for f in fields(TrainConfig)}
+        cfg = {
+            f.name: f.default_factory() if f.default is MISSING else f.default  # type: ignore[misc]
+            for f in fields(TrainConfig)
+        }
         value = cfg.get(action.dest)
-        return None if value in ("", None) else value
+        empty = value in ("", None) or (isinstance(value, dict | list) and not value)
+        return None if empty else value  # (an empty table of task options: none given)
     return action.default
 
 

@@ -250,3 +250,18 @@ def test_sigterm_stops_a_run_as_ctrl_c_does_exit_143(tmp_path: Path) -> None:
     assert [{k: v for k, v in r.items() if k not in strip} for r in read_log(out)] == [
         {k: v for k, v in r.items() if k not in strip} for r in read_log(full)
     ], "the resumed run differs from an uninterrupted one"
+
+
+def test_eval_says_which_task_options_it_uses_and_takes_others(tmp_path: Path, capsys) -> None:
+    # A policy trained on short episodes used to be scored on short episodes without a
+    # word, and eval had no way to ask for others.
+    run = tmp_path / "short"
+    assert main(["train", *TOY, "--task-arg", "steps=3", "--pop", "4", "--gens", "1",
+                 "--out", str(run)]) == 0  # fmt: skip
+    capsys.readouterr()
+    assert main(["eval", str(run), "--episodes", "1"]) == 0
+    assert "task options: steps=3 (as trained)" in capsys.readouterr().out
+    assert main(["eval", str(run), "--episodes", "1", "--task-arg", "steps=5", "--json", "-"]) == 0
+    cap = capsys.readouterr()
+    assert json.loads(cap.out)["task_kwargs"] == {"steps": 5}
+    assert "task options: steps=5\n" in cap.err  # the JSON alone on stdout

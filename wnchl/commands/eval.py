@@ -9,6 +9,7 @@ rollouts; ``--model wnchl --mw M`` converts an NcHL policy to WNcHL first (RQ2).
 from __future__ import annotations
 
 import argparse
+import sys
 from typing import Any
 
 import numpy as np
@@ -19,7 +20,9 @@ from wnchl.commands.flags import (
     add_json,
     add_model_conversion,
     add_progress,
+    add_task_arg,
     emit_json,
+    parse_task_args,
 )
 from wnchl.errors import WnchlError
 from wnchl.limits import MAX_EPISODES, check_mw, check_seed, check_workers, integer
@@ -41,6 +44,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the episode seeds (default 0)")
     add_model_conversion(p)
     p.add_argument("--max-steps", type=int, help="episode length limit (the task's own)")
+    add_task_arg(p, "task option over the policy's own (e.g. episode_steps=3600)")
     add_arithmetic(
         p, "controller arithmetic (default: the one the policy was trained with, else float)"
     )
@@ -79,7 +83,7 @@ def load_agent(spec: str, task_name: str | None) -> tuple[Any, str]:
 
 def run(args: argparse.Namespace) -> int:
     from wnchl.evaluate import eval_seeds, evaluate_policy
-    from wnchl.tasks.base import make_task, task_for_policy
+    from wnchl.tasks.base import make_task, policy_task_kwargs, task_for_policy
 
     integer("--episodes", args.episodes, lo=1, hi=MAX_EPISODES)
     check_workers(args.workers, "--workers")
@@ -108,7 +112,13 @@ def run(args: argparse.Namespace) -> int:
         agent = Deployment(agent, arith, adt)
     elif args.arithmetic is not None or args.activation_dtype is not None:
         raise WnchlError("--arithmetic / --activation-dtype apply to a policy, not a baseline")
-    task = task_for_policy(agent, task_name) if hasattr(agent, "sizes") else make_task(task_name)
+    overrides = parse_task_args(args.task_kwargs)
+    if hasattr(agent, "sizes"):
+        kwargs = policy_task_kwargs(agent, task_name, overrides)
+        task = task_for_policy(agent, task_name, overrides)
+    else:
+        kwargs = overrides
+        task = make_task(task_name, **kwargs)
     seeds = eval_seeds(args.seed, args.episodes)
     from wnchl.progress import Progress
 
@@ -121,6 +131,14 @@ def run(args: argparse.Namespace) -> int:
         label += f" (mw={agent.mw})"
     if arith == "fixed" or adt not in (None, "float"):
         label += f" [{arith}, activations {adt}]"
+    if kwargs:  # e.g. a policy trained on short episodes is scored on short episodes
+        trained = getattr(getattr(agent, "policy", agent), "meta", None) or {}
+        trained = trained.get("task_kwargs") or {}
+        shown = ", ".join(
+            f"{k}={v!r}" + (" (as trained)" if k not in overrides and k in trained else "")
+            for k, v in kwargs.items()
+        )
+        print(f"task options: {shown}", file=sys.stderr if out == "-" else sys.stdout)
     if out != "-":
         print(
             f"{task_name} {label}: mean {scores.mean():.6g} ± {scores.std():.3g} over "
@@ -133,6 +151,7 @@ def run(args: argparse.Namespace) -> int:
             {
                 "policy": args.policy,
                 "task": task_name,
+                "task_kwargs": kwargs,
                 "model": getattr(agent, "model", None),
                 "mw": getattr(agent, "mw", None),
                 "arithmetic": arith,

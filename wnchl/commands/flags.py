@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import tomllib
 from typing import Any
 
 from wnchl.vocab import ACTIVATION_DTYPES, ARITHMETICS, DTYPES, MODELS, PROGRESS, TARGET_NAMES
@@ -17,6 +18,34 @@ from wnchl.vocab import ACTIVATION_DTYPES, ARITHMETICS, DTYPES, MODELS, PROGRESS
 # export writes float32 (what a microcontroller runs); verify checks that same export and,
 # on the host, its float64 build in closed loop too (see wnchl.commands.verify).
 DEFAULT_DTYPE = "float32"
+
+
+def add_task_arg(p: argparse.ArgumentParser, help_: str) -> None:
+    p.add_argument(
+        "--task-arg",
+        dest="task_kwargs",
+        action="append",
+        default=None,
+        metavar="KEY=VALUE",
+        help=help_,
+    )
+
+
+def parse_task_args(items: list[str] | None) -> dict[str, Any]:
+    """``--task-arg`` values: TOML syntax for the value (numbers, true/false, "strings");
+    bare words stay strings."""
+    from wnchl.errors import ConfigError
+
+    out: dict[str, Any] = {}
+    for item in items or []:
+        key, sep, val = item.partition("=")
+        if not sep or not key:
+            raise ConfigError(f"--task-arg wants KEY=VALUE, got {item!r}")
+        try:
+            out[key] = tomllib.loads(f"v = {val}")["v"]
+        except tomllib.TOMLDecodeError:
+            out[key] = val
+    return out
 
 
 def add_progress(p: argparse.ArgumentParser) -> None:

@@ -10,10 +10,10 @@ from __future__ import annotations
 
 import argparse
 import sys
-import tomllib
 from pathlib import Path
 from typing import Any
 
+from wnchl.commands.flags import add_task_arg, parse_task_args
 from wnchl.errors import ConfigError
 from wnchl.es import STRATEGIES
 from wnchl.parallel import BACKENDS
@@ -154,14 +154,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         metavar="MODULE",
         help="module to import in every worker (registers your own tasks)",
     )
-    p.add_argument(
-        "--task-arg",
-        dest="task_kwargs",
-        action="append",
-        default=None,
-        metavar="KEY=VALUE",
-        help="keyword argument for the task factory",
-    )
+    add_task_arg(p, "keyword argument for the task factory")
     p.add_argument(
         "--progress",
         choices=PROGRESS,
@@ -171,25 +164,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _parse_task_args(items: list[str]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for item in items:
-        key, sep, val = item.partition("=")
-        if not sep or not key:
-            raise ConfigError(f"--task-arg wants KEY=VALUE, got {item!r}")
-        try:  # TOML syntax for the value (numbers, true/false, "strings"); bare words stay str
-            out[key] = tomllib.loads(f"v = {val}")["v"]
-        except tomllib.TOMLDecodeError:
-            out[key] = val
-    return out
-
-
 def cli_values(args: argparse.Namespace) -> dict[str, Any]:
     keys = [f[0][2:].replace("-", "_") for f in _FLAGS] + ["retry", "plugins", "elite_reeval"]
     keys += ["tensorboard", "wandb"]
     vals = {k: getattr(args, k) for k in keys if getattr(args, k) is not None}
     if args.task_kwargs is not None:
-        vals["task_kwargs"] = _parse_task_args(args.task_kwargs)
+        vals["task_kwargs"] = parse_task_args(args.task_kwargs)
     return vals
 
 

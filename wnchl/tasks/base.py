@@ -184,21 +184,29 @@ def _load_builtin_tasks() -> None:
         importlib.import_module(mod)
 
 
-def task_for_policy(policy: object, name: str | None = None) -> Task:
-    """The task a policy runs on: ``name``, or the one it was trained for.
-
-    When the task is the policy's own, the task options it was trained with
-    (``policy.meta["task_kwargs"]``, e.g. a gym task's ``hidden``) are reused, so
-    the rebuilt task has the policy's layer sizes.
-    """
+def policy_task_kwargs(
+    policy: object, name: str | None = None, overrides: dict[str, Any] | None = None
+) -> dict[str, Any]:
+    """The task options a policy runs with: those it was trained with when ``name`` is its
+    own task (``policy.meta["task_kwargs"]``, e.g. a gym task's ``hidden``, a short
+    ``episode_steps``), then ``overrides`` on top."""
     name = name or getattr(policy, "task", None)
-    if not name:
-        raise WnchlError("the policy does not record its task; pass --task")
     kwargs: dict[str, Any] = {}
     meta = getattr(policy, "meta", None) or {}
     if name == getattr(policy, "task", None) and isinstance(meta.get("task_kwargs"), dict):
         kwargs = dict(meta["task_kwargs"])
-    task = make_task(name, **kwargs)
+    return {**kwargs, **(overrides or {})}
+
+
+def task_for_policy(
+    policy: object, name: str | None = None, overrides: dict[str, Any] | None = None
+) -> Task:
+    """The task a policy runs on: ``name``, or the one it was trained for, with the
+    options of :func:`policy_task_kwargs` (so the rebuilt task has the policy's sizes)."""
+    name = name or getattr(policy, "task", None)
+    if not name:
+        raise WnchlError("the policy does not record its task; pass --task")
+    task = make_task(name, **policy_task_kwargs(policy, name, overrides))
     sizes = tuple(getattr(policy, "sizes", task.sizes))
     if sizes != tuple(task.sizes):
         raise WnchlError(
