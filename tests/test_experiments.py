@@ -248,3 +248,32 @@ def test_plot_keeps_fitness_units_apart(tmp_path: Path, capsys) -> None:
     assert main(["plot", str(vsr), "--out", str(tmp_path / "one.png")]) == 0
     two, one = Image.open(tmp_path / "f.png").size, Image.open(tmp_path / "one.png").size
     assert two[0] == 2 * one[0] and two[1] == one[1]  # side by side, never one shared axis
+
+
+def test_plot_groups_by_task_options_says_when_it_cuts_and_refuses_a_run_twice(
+    tmp_path: Path, capsys
+) -> None:
+    from test_es_toytask import register_toy
+
+    from wnchl.cli import main
+    from wnchl.commands.plot import group_runs
+    from wnchl.train import make_config, train
+
+    register_toy()
+    base = dict(task="toy-target", pop=4, plugins=["test_es_toytask"])
+    runs = {  # name: (gens, task options)
+        "a": (2, {}),
+        "b": (4, {}),
+        "short": (2, {"steps": 3}),
+    }
+    for name, (gens, kw) in runs.items():
+        cfg = dict(base, gens=gens, task_kwargs=kw, out=str(tmp_path / name))
+        train(make_config(cfg), progress="off")
+    paths = [str(tmp_path / n) for n in runs]
+    groups = group_runs(paths, "best_so_far", "gen")
+    assert sorted(groups) == ["toy-target nchl es1", "toy-target nchl es1 (steps=3)"]
+    assert int(groups["toy-target nchl es1"]["n"]) == 2
+    assert len(groups["toy-target nchl es1"]["mean"]) == 2  # cut to the shorter run ...
+    assert "cut to its shortest run's 2 points (longest 4)" in capsys.readouterr().out  # said
+    assert main(["plot", paths[0], paths[0], "--out", str(tmp_path / "p.png")]) == 2
+    assert "given twice" in capsys.readouterr().err

@@ -1,9 +1,10 @@
 """``wnchl plot``: fitness curves of one or more runs, mean ± std over runs.
 
-Runs are grouped by (task, model, M_w, strategy) from their config; each group is one
-curve (the mean over its runs, with a ± std band when there are several). Fitness
-values of different units (VSR: metres, the Ant: its progress reward, Gymnasium: the
-env's return) never share an axis: each unit gets its own panel, labelled with it.
+Runs are grouped by (task, task options, model, M_w, strategy) from their config; each
+group is one curve (the mean over its runs, cut to its shortest run, which is said, with
+a ± std band when there are several); a run given twice is refused. Fitness values of
+different units (VSR: metres, the Ant: its progress reward, Gymnasium: the env's return)
+never share an axis: each unit gets its own panel, labelled with it.
 Needs matplotlib (``pip install 'wnchl[plot]'``).
 """
 
@@ -61,7 +62,12 @@ def group_runs(runs: list[str], metric: str, x: str) -> dict[str, dict[str, Any]
 
     groups: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
     units: dict[str, str] = {}
+    seen: dict[Path, str] = {}
     for run in runs:
+        real = Path(run).resolve()
+        if real in seen:  # one run twice would be a band of "2 runs" with no spread
+            raise WnchlError(f"{run}: given twice (also as {seen[real]})")
+        seen[real] = run
         cfg_path = Path(run) / CONFIG_JSON
         if not cfg_path.exists():
             raise WnchlError(f"{run}: not a run directory (no {CONFIG_JSON})")
@@ -69,6 +75,9 @@ def group_runs(runs: list[str], metric: str, x: str) -> dict[str, dict[str, Any]
             cfg: dict[str, Any] = json.loads(cfg_path.read_text(encoding="utf-8"))
             model = cfg["model"] + (f" mw={cfg['mw']}" if cfg.get("mw") else "")
             label = f"{cfg['task']} {model} {cfg['es']}"
+            options = cfg.get("task_kwargs") or {}
+            if options:  # runs on other episodes or nets are not one curve
+                label += " (" + ", ".join(f"{k}={v}" for k, v in sorted(options.items())) + ")"
         except (ValueError, KeyError, TypeError) as exc:
             raise WnchlError(f"{cfg_path}: not a run config ({type(exc).__name__})") from None
         log = read_log(run)
@@ -82,6 +91,9 @@ def group_runs(runs: list[str], metric: str, x: str) -> dict[str, dict[str, Any]
     for label, curves in groups.items():
         t = min(len(c[1]) for c in curves)
         ys = np.stack([c[1][:t] for c in curves])
+        longest = max(len(c[1]) for c in curves)
+        if longest > t:
+            print(f"note: {label}: cut to its shortest run's {t} points (longest {longest})")
         out[label] = {
             "x": curves[0][0][:t],
             "mean": ys.mean(axis=0),
