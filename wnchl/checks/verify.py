@@ -216,7 +216,12 @@ class VerifyReport:
         )
         lines += [f"  note: {n}" for n in self.notes]
         lines.append(self.memory.to_text())
-        lines.append("PASS" if self.passed else "FAIL: " + "; ".join(self.failures))
+        if not self.passed:
+            lines.append("FAIL: " + "; ".join(self.failures))
+        elif self.closed_loop_verdict == "inconclusive":  # say what the pass rests on
+            lines.append("PASS (on the lockstep; the closed loop is inconclusive, see the note)")
+        else:
+            lines.append("PASS")
         return "\n".join(lines)
 
 
