@@ -73,6 +73,7 @@ def test_issue_cases_are_one_line_errors(run: Path, tmp_path: Path, capsys) -> N
         ),
         (["train", *TOY, "--pop", "6", "--max-evals", "5", "--out", o], "less than one gen"),
         (["params", "--mw", "10001"], "--mw must be in [1, 10000]"),
+        (["train", *TOY, "--address", "1.2.3.4:1", "--out", o], "goes with backend ray"),
         (["eval", str(tmp_path)], "a directory without best.policy"),
         (["export", str(tmp_path), "--out", o], "a directory without best.policy"),
         (

@@ -290,6 +290,10 @@ def validate(cfg: TrainConfig) -> None:
         cfg.backend in BACKENDS,
         f"backend must be one of {', '.join(BACKENDS)}, got {cfg.backend!r}",
     )
+    need(
+        cfg.address is None or cfg.backend == "ray",
+        f"address {cfg.address!r} goes with backend ray (it is ignored by {cfg.backend})",
+    )
     need(cfg.gens is None or cfg.gens >= 1, f"gens must be >= 1, got {cfg.gens}")
     need(
         cfg.max_evals is None or cfg.max_evals >= 1, f"max_evals must be >= 1, got {cfg.max_evals}"
@@ -660,6 +664,8 @@ def resume(
                     f"cannot change {k!r} when resuming (it would change the results)"
                 )
             values[k] = v
+        if values.get("backend") != "ray" and "address" not in (overrides or {}):
+            values["address"] = None  # a Ray run resumed here with another backend
         gens = values.get("gens")
         if isinstance(gens, int) and not isinstance(gens, bool) and gens < done:
             raise ConfigError(
