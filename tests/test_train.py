@@ -379,7 +379,10 @@ def test_cli_train_eval_plot_end_to_end(tmp_path: Path, capsys) -> None:
     want = [wnchl.rollout(pol, task, seed=s) for s in scores["seeds"]]
     assert scores["scores"] == want and "wnchl (mw=2): mean" in capsys.readouterr().out
     assert main(["eval", str(run), "--episodes", "2", "--model", "wnchl", "--mw", "4"]) == 0
-    assert main(["plot", str(run), str(run), "--out", str(tmp_path / "f.png")]) == 0
+    import shutil
+
+    shutil.copytree(run, tmp_path / "cli2")  # a second run for a band (one run twice: refused)
+    assert main(["plot", str(run), str(tmp_path / "cli2"), "--out", str(tmp_path / "f.png")]) == 0
     assert (tmp_path / "f.png").stat().st_size > 1000
 
 
