@@ -173,7 +173,7 @@ def test_api_probes_raise_the_package_error_naming_the_argument(call, message) -
 
 @pytest.mark.parametrize("name", ["wnchl_target", "size_main", "startup", "firmware"])
 def test_export_names_that_collide_with_runtime_files_are_refused(name: str) -> None:
-    with pytest.raises(ExportError, match="runtime file|belong to the C runtime"):
+    with pytest.raises(ExportError, match="runtime file|belongs to the C runtime"):
         check_name(name)
     assert check_name("my_" + name) == "my_" + name
 
@@ -182,6 +182,7 @@ def test_export_names_that_collide_with_runtime_files_are_refused(name: str) -> 
 def test_export_names_in_the_runtimes_namespace_are_refused(name: str) -> None:
     # `--name wnchl` wrote C that redefined the kernel's WNCHL_N_IN (and did not compile);
     # `--name wnchl_kernel_float` replaced the kernel's own header.
-    with pytest.raises(ExportError, match="belong to the C runtime"):
+    with pytest.raises(ExportError, match="belongs to the C runtime"):
         check_name(name)
     assert check_name("wnchlx") == "wnchlx"
+    assert check_name("wnchl_vsr_worm_low") == "wnchl_vsr_worm_low"  # its macros are its own

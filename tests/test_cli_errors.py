@@ -66,7 +66,7 @@ def test_issue_cases_are_one_line_errors(run: Path, tmp_path: Path, capsys) -> N
         (["export", policy, "--name", "startup", "--out", o], "collides with a runtime file"),
         (["eval", policy, "--workers", "100000"], "--workers must be in [1, "),
         # Found by hand (2026-12-24): each used to fail late, or not at all.
-        (["export", policy, "--name", "wnchl", "--out", o], "belong to the C runtime"),
+        (["export", policy, "--name", "wnchl", "--out", o], "belongs to the C runtime"),
         (
             ["export", policy, "--dtype", "float64", "--target", "cortex-m4", "--out", o],
             "float64 is not available on cortex-m4",

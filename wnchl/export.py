@@ -55,6 +55,10 @@ _STD_HEADERS = frozenset(
     "wnchl_math".split()
 )
 _RUNTIME_FILES = frozenset(("wnchl_target", "startup", "size_main", "firmware", "simavr_run"))
+# The kernel's macro prefix and the stems of its headers (wnchl_kernel_float.h, ...).
+_RUNTIME_NAMES = frozenset(
+    ("wnchl", "wnchl_kernel_float", "wnchl_kernel_fixed", "wnchl_math", "wnchl_target")
+)
 _IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 
 
@@ -74,12 +78,12 @@ def check_name(name: str) -> str:
         raise ExportError(f"name {name!r} is reserved in C (leading __ or _ + capital)")
     if name.lower() in _STD_HEADERS:
         raise ExportError(f"name {name!r} would shadow the header <{name}.h>")
-    if name.lower() == "wnchl" or name.lower().startswith("wnchl_"):
-        # The runtime's namespace: its headers (wnchl_kernel_float.h, ...) and the WNCHL_
-        # macros the kernel reads; `--name wnchl` redefined WNCHL_N_IN.
+    if name.lower() in _RUNTIME_NAMES:
+        # `--name wnchl` redefined the kernel's WNCHL_N_IN; `--name wnchl_kernel_float`
+        # replaced the kernel's own header.
         raise ExportError(
-            f"name {name!r}: names beginning with wnchl belong to the C runtime (its "
-            "headers and WNCHL_ macros); choose another, e.g. ctrl_" + name
+            f"name {name!r} belongs to the C runtime (its WNCHL_ macros or a header of "
+            "c_runtime/); choose another, e.g. ctrl_" + name
         )
     if name.lower() in _RUNTIME_FILES:
         raise ExportError(f"name {name!r} collides with a runtime file of target builds")
