@@ -49,7 +49,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         type=int,
         default=20,
         metavar="N",
-        help="Ant: score on N episodes no mark has seen (default 20; 0: the mark's score)",
+        help="Ant: score on N episodes no mark has seen (default 20; 0: the mark's score, "
+        "for a study run, which has marks)",
     )
     a.add_argument("--workers", type=int, default=1, help="workers for --fresh (default 1)")
     p.set_defaults(func=run)
