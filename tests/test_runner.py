@@ -117,3 +117,27 @@ def test_population_run_equals_single_runs(model: str) -> None:
 def test_unknown_task_is_a_clear_error() -> None:
     with pytest.raises(wnchl.WnchlError, match="unknown task 'no-such-task'"):
         wnchl.make_task("no-such-task")
+
+
+@pytest.mark.parametrize(
+    "args,kwargs,message",
+    [
+        ((None, [0]), {}, "expected a policy or a controller"),
+        (("P", 3), {}, "seeds must be a list of ints"),
+        (("P", [-1]), {}, "seed must be >= 0"),  # gymnasium's own error before
+        (("P", [0.5]), {}, "seed must be an integer"),  # silently seed 0 before
+        (("P", [0]), {"max_steps": 0}, "max_steps must be >= 1"),  # scored 0.0 before
+        (("P", [0]), {"workers": "2"}, "workers must be an integer"),
+    ],
+)
+def test_evaluate_policy_checks_its_arguments_as_rollout_does(args, kwargs, message) -> None:
+    from wnchl.evaluate import evaluate_policy
+
+    task = wnchl.make_task("gym:Pendulum-v1")
+    pol = wnchl.make_policy("nchl", task.sizes, np.zeros((sum(task.sizes), 5)))
+    agent, seeds = args
+    with pytest.raises(wnchl.WnchlError, match=message):
+        evaluate_policy(pol if agent == "P" else agent, task, seeds, **kwargs)
+    # A task name works as in rollout, with the same score.
+    by_name = evaluate_policy(pol, "gym:Pendulum-v1", [0], max_steps=5)
+    assert by_name[0] == wnchl.rollout(pol, task, seed=0, max_steps=5)

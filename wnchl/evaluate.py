@@ -253,6 +253,7 @@ def evaluate_policy(
     per worker; the result is the same as serial (each episode depends only on its seed).
     ``progress``: a :class:`wnchl.progress.Progress` told of each finished episode.
     """
+    task, seeds, workers, max_steps = _check_evaluate_args(agent, task, seeds, workers, max_steps)
     tick = progress.update if progress is not None else (lambda n=1: None)
     out: list[float] = []
     if workers <= 1:
@@ -271,3 +272,26 @@ def evaluate_policy(
             out.append(f)
             tick(1)
         return np.array(out)
+
+
+def _check_evaluate_args(
+    agent: object, task: object, seeds: object, workers: object, max_steps: object
+) -> tuple[Task, list[int], int, int | None]:
+    """The arguments of :func:`evaluate_policy` checked as :func:`wnchl.rollout` checks
+    its own (a task name is made into its task; seeds are ints >= 0)."""
+    from wnchl.errors import ArgumentError
+    from wnchl.limits import check_seed, integer
+    from wnchl.tasks.base import Task, make_task
+
+    if isinstance(task, str):
+        task = make_task(task)
+    if not isinstance(task, Task):
+        raise ArgumentError(f"evaluate_policy: task must be a Task or a task name, got {task!r}")
+    if not (hasattr(agent, "controller") or hasattr(agent, "step")):
+        raise ArgumentError(f"evaluate_policy: expected a policy or a controller, got {agent!r}")
+    if isinstance(seeds, str | bytes) or not hasattr(seeds, "__iter__"):
+        raise ArgumentError(f"evaluate_policy: seeds must be a list of ints, got {seeds!r}")
+    checked = [check_seed(s, "evaluate_policy: seed") for s in seeds]
+    w = integer("evaluate_policy: workers", workers, lo=1)
+    steps = None if max_steps is None else integer("evaluate_policy: max_steps", max_steps, lo=1)
+    return task, checked, w, steps

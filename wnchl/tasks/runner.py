@@ -243,7 +243,7 @@ def rollout(
     """
     if isinstance(task, str):
         task = make_task(task)
-    _check_rollout_args(policy_or_controller, task, seed, max_steps)
+    seed, max_steps = _check_rollout_args(policy_or_controller, task, seed, max_steps)
     ctrl = as_controller(policy_or_controller)
     own_env = env is None
     env = env if env is not None else task.make_env(seed)
@@ -263,7 +263,10 @@ def rollout(
     return (result.fitness, result) if record else result.fitness
 
 
-def _check_rollout_args(agent: object, task: object, seed: object, max_steps: object) -> None:
+def _check_rollout_args(
+    agent: object, task: object, seed: object, max_steps: object
+) -> tuple[int | None, int | None]:
+    """The checked (seed, max_steps) as Python ints (gymnasium refuses a numpy seed)."""
     from wnchl.errors import ArgumentError
     from wnchl.limits import check_seed, integer
 
@@ -271,7 +274,7 @@ def _check_rollout_args(agent: object, task: object, seed: object, max_steps: ob
         raise ArgumentError(f"rollout: task must be a Task or a task name, got {task!r}")
     if not (hasattr(agent, "controller") or hasattr(agent, "step")):
         raise ArgumentError(f"rollout: expected a policy or a controller, got {agent!r}")
-    if seed is not None:
-        check_seed(seed, "rollout: seed")
-    if max_steps is not None:
-        integer("rollout: max_steps", max_steps, lo=1)
+    return (
+        None if seed is None else check_seed(seed, "rollout: seed"),
+        None if max_steps is None else integer("rollout: max_steps", max_steps, lo=1),
+    )
