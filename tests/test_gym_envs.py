@@ -111,3 +111,35 @@ def test_the_command_line_does_not_import_gymnasium() -> None:
     code = "import sys, wnchl.cli; print('gymnasium' in sys.modules, 'numpy' in sys.modules)"
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert res.stdout.split() == ["False", "False"], res.stderr
+
+
+@pytest.mark.parametrize(
+    "env_id,kwargs,message",
+    [
+        (ANT_ID, {"max_steps": 0}, "max_steps must be >= 1"),  # truncated every step
+        (ANT_ID, {"max_steps": "3"}, "max_steps must be an integer"),  # was coerced
+        (VSR_IDS[2], {"episode_steps": -1}, "episode_steps must be >= 1"),
+        (VSR_IDS[2], {"terrain": None}, "terrain must be a string"),
+        (VSR_IDS[2], {"terrain": "nope"}, "unknown terrain"),
+    ],
+)
+def test_bad_env_kwargs_are_the_errors_make_task_gives(env_id, kwargs, message) -> None:
+    with pytest.raises(wnchl.WnchlError, match=message):
+        gym.make(env_id, **kwargs)
+
+
+def test_rollout_takes_numpy_seeds_and_actions_are_the_callers_to_keep() -> None:
+    # gymnasium refuses a numpy integer seed; seeds drawn with rng.integers are one.
+    task = wnchl.make_task("vsr-worm-high", episode_steps=30)
+    rng = np.random.default_rng(0)
+    pol = wnchl.make_policy("nchl", task.sizes, rng.uniform(-1, 1, (sum(task.sizes), 5)), eta=0.1)
+    assert wnchl.rollout(pol, task, seed=np.int64(3)) == wnchl.rollout(pol, task, seed=3)
+    # An action clipped in place by the caller must not edit the recorded activations.
+    ctrl = pol.controller()
+    ctrl.reset()
+    act = ctrl.step(np.ones(task.sizes[0]))
+    kept = ctrl.activations[-1].copy()
+    act[:] = 123.0
+    assert np.array_equal(ctrl.activations[-1], kept)
+    # zoo:NAME is a policy path in the API too, as on the command line.
+    assert wnchl.load_policy("zoo:vsr-worm-high-nchl").task == "vsr-worm-high"

@@ -189,3 +189,24 @@ def test_nchl_to_wnchl_conversion_keeps_rules_and_behaviour() -> None:
     assert back.model == "nchl" and back.mw is None
     with pytest.raises(wnchl.WnchlError, match="cannot convert"):
         nchl.with_model("hl")
+
+
+def test_save_refuses_what_load_would_refuse_and_meta_keys_must_be_strings(tmp_path) -> None:
+    from wnchl.policy import Policy
+
+    bad = [  # built around make_policy: a file load_policy refuses must not be written
+        Policy(model="wnchl", sizes=(4, 3, 2), rules=np.zeros((9, 5))),  # no mw
+        Policy(model="nchl", sizes=(4, 3, 3), rules=np.zeros((9, 5))),  # rules of another net
+    ]
+    for k, pol in enumerate(bad):
+        with pytest.raises(wnchl.WnchlError, match="not saved, the policy is inconsistent"):
+            pol.save(tmp_path / f"{k}.policy")
+        assert not (tmp_path / f"{k}.policy").exists()
+    rules = np.zeros((9, 5))
+    with pytest.raises(wnchl.WnchlError, match="JSON-serialisable"):  # save's sort_keys failed
+        wnchl.make_policy("nchl", (4, 3, 2), rules, meta={1: 2, "a": 3})
+    with pytest.raises(wnchl.WnchlError, match="key 1 is not a string"):  # came back as "1"
+        wnchl.make_policy("nchl", (4, 3, 2), rules, meta={"i": {1: 2}})
+    meta = {"a": [1, {"b": 2}], "t": "x"}
+    wnchl.make_policy("nchl", (4, 3, 2), rules, meta=meta).save(tmp_path / "ok.policy")
+    assert wnchl.load_policy(tmp_path / "ok.policy").meta == meta

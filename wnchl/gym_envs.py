@@ -31,9 +31,13 @@ ENV_IDS = (ANT_ID, *VSR_IDS)
 
 
 def make_ant_env(*, max_steps: int = 1000, render_mode: str | None = None) -> Any:
+    from wnchl.errors import WnchlError
+    from wnchl.limits import MAX_INT, integer
     from wnchl.tasks.ant import AntEnv
 
-    return AntEnv(max_steps=max_steps, render_mode=render_mode)
+    # The checks make_task does: max_steps=0 truncated every step, a str was coerced.
+    steps = integer(f"{ANT_ID}: max_steps", max_steps, lo=1, hi=MAX_INT, error=WnchlError)
+    return AntEnv(max_steps=steps, render_mode=render_mode)
 
 
 def make_vsr_env(
@@ -44,12 +48,20 @@ def make_vsr_env(
     episode_steps: int = 3600,
     render_mode: str | None = None,
 ) -> Any:
-    from wnchl.tasks.vsr import VSREnv, preset_robot
+    from wnchl.errors import WnchlError
+    from wnchl.limits import MAX_INT, integer
+    from wnchl.tasks.vsr import TERRAIN_MODES, VSREnv, parse_terrain, preset_robot
 
+    name = f"wnchl/VSR-{body}-{sensors}-v0"
+    if not isinstance(terrain, str):
+        raise WnchlError(f"{name}: terrain must be a string, got {terrain!r}")
+    if terrain not in TERRAIN_MODES:
+        parse_terrain(terrain)  # a clear error on a bad name
+    steps = integer(f"{name}: episode_steps", episode_steps, lo=1, hi=MAX_INT, error=WnchlError)
     return VSREnv(
         preset_robot(body, sensors),
         terrain=terrain,
-        episode_steps=episode_steps,
+        episode_steps=steps,
         render_mode=render_mode,
     )
 

@@ -138,8 +138,13 @@ class Policy:
         if path.is_dir():
             raise ArgumentError(f"{path}: is a directory; give the policy file's name")
         check_rules(self.rules)  # a Policy built around make_policy must not reach a file
-        meta = {"format": FORMAT, "version": VERSION, **self.describe(), "meta": self.meta}
-        blob = np.frombuffer(json.dumps(meta, sort_keys=True).encode(), dtype=np.uint8)
+        meta = {"format": FORMAT, "version": VERSION, **self.describe(), "meta": _meta(self.meta)}
+        text = json.dumps(meta, sort_keys=True)
+        try:  # what load_policy will check, so that no file is written it then refuses
+            make_policy(rules=self.rules, **policy_kwargs(json.loads(text), path))
+        except (WnchlError, ValueError, TypeError, OverflowError) as exc:
+            raise ArgumentError(f"{path}: not saved, the policy is inconsistent ({exc})") from None
+        blob = np.frombuffer(text.encode(), dtype=np.uint8)
         buf = io.BytesIO()
         np.savez(buf, rules=np.asarray(self.rules, dtype=np.float64), meta=blob)
         return atomic_write(path, buf.getvalue())
@@ -314,10 +319,23 @@ def _meta(meta: object) -> dict[str, Any]:
     if not isinstance(meta, dict):
         raise ArgumentError(f"meta must be a dict, got {type(meta).__name__}")
     try:
-        json.dumps(meta)
+        json.dumps(meta, sort_keys=True)  # the file's own encoding (mixed keys fail here)
+        _string_keys(meta)
     except (TypeError, ValueError, RecursionError) as exc:
         raise ArgumentError(f"meta must be JSON-serialisable: {exc}") from None
     return dict(meta)
+
+
+def _string_keys(obj: object) -> None:
+    """JSON turns a key 1 into "1": refuse it rather than hand back another dict."""
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            if not isinstance(k, str):
+                raise TypeError(f"key {k!r} is not a string")
+            _string_keys(v)
+    elif isinstance(obj, list | tuple):
+        for v in obj:
+            _string_keys(v)
 
 
 def policy_from_genome(
@@ -388,8 +406,12 @@ def batch_controller(
 
 
 def load_policy(path: str | os.PathLike) -> Policy:
-    """Read a policy file; a missing, truncated, foreign, inconsistent or too-new file raises
-    PolicyFileError (checks in :mod:`wnchl.policyfile`)."""
+    """Read a policy file (or ``zoo:NAME``, a shipped one); a missing, truncated, foreign,
+    inconsistent or too-new file raises PolicyFileError (checks in :mod:`wnchl.policyfile`)."""
+    if isinstance(path, str) and path.startswith("zoo:"):  # as everywhere a CLI takes one
+        from wnchl.zoo import resolve
+
+        path = resolve(path)
     path = as_path(path)
     meta, rules = read_policy_file(path)
     kwargs = policy_kwargs(meta, path)

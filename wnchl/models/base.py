@@ -147,8 +147,8 @@ class PlasticBase:
             a0 = np.clip(x, -OBS_BOUND, OBS_BOUND).astype(self.dtype, copy=False)
         if self.activation_dtype != "float":
             a0 = quantize(a0, self.activation_dtype)
-        if self._flat:
-            return self._step1(a0)
+        if self._flat:  # a copy: a caller clipping the action in place must not edit
+            return self._step1(a0).copy()  # the recorded activations
         out = self._step(a0.reshape(self.population, self.n_in))
         return out if self.batched else out[0]
 
