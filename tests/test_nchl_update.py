@@ -3,6 +3,8 @@ export loop, generic and with constant sizes, and its numpy form give the same b
 
 from __future__ import annotations
 
+import shutil
+
 import numpy as np
 import pytest
 from naive import NaiveNcHL
@@ -27,8 +29,6 @@ def _net(sizes: tuple[int, ...], dtype, seed: int):
     return rng, rules, ws, Net(sizes).neuron_offsets
 
 
-# Odd widths reach the 2-row loop's remainder row; 28-128-64-8 is big enough for its own
-# build with constant sizes (SPECIALISE_FROM), the others share the generic one.
 # Odd widths reach the 2-row loop's remainder row; every net runs the generic function
 # (sizes at run time) and the build with its sizes constant, which 28-128-64-8 gets by
 # default (SPECIALISE_FROM).
@@ -89,6 +89,8 @@ def test_a_single_controller_steps_alike_with_and_without_the_compiler(
         out = [ctrl.step(o) for o in obs]
         return np.array(out).tobytes(), b"".join(w.tobytes() for w in ctrl.weights)
 
+    if shutil.which("cc") or shutil.which("gcc"):  # else both runs are numpy's
+        assert nchl_update.load() is not None
     compiled = run()
     monkeypatch.setenv("WNCHL_NCHL_KERNEL", "0")
     assert nchl_update.load() is None
@@ -111,6 +113,32 @@ def test_no_compiler_falls_back_to_the_numpy_form(monkeypatch) -> None:
         ref.reset()
         for o in np.random.default_rng(1).normal(size=(20, 4)):
             np.testing.assert_allclose(ctrl.step(o), ref.step(o), rtol=1e-12, atol=1e-14)
+    finally:
+        nchl_update._load.cache_clear()
+
+
+def test_a_kernel_that_cannot_be_built_or_loaded_is_a_note_and_numpy(monkeypatch, capsys) -> None:
+    # An unwritable compile cache (a read-only HOME) raised OSError out of every NcHL
+    # controller; numpy gives the same bits.
+    sizes = (4, 6, 2)
+    rules = np.random.default_rng(0).uniform(-1, 1, Net(sizes).table_shape("nchl"))
+    obs = np.random.default_rng(1).normal(size=(20, 4))
+
+    def run() -> bytes:
+        ctrl = NcHL(sizes, rules)
+        ctrl.reset()
+        return np.array([ctrl.step(o) for o in obs]).tobytes()
+
+    want = run()
+
+    def unwritable(*args, **kwargs):
+        raise PermissionError(13, "Permission denied", "/home/ro/.cache/wnchl")
+
+    monkeypatch.setattr(cbridge, "build", unwritable)
+    nchl_update._load.cache_clear()
+    try:
+        assert run() == want
+        assert "NcHL update kernel is not available here" in capsys.readouterr().err
     finally:
         nchl_update._load.cache_clear()
 

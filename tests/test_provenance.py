@@ -70,6 +70,13 @@ def test_the_arithmetic_record_names_the_kernels_and_a_changed_one_is_noted_on_r
     assert "numpy" not in note  # only what differs is named
     note = provenance.arithmetic_change(dict(here, numpy_simd=["X86_V3", "X86_V4"]), here)
     assert note is not None and "X86_V4" in note and "BLAS" not in note
+    # A run begun with the gemm NcHL update (a record without the key) rounds otherwise
+    # now; the update is NcHL's alone, so other models' runs are not told.
+    old = {k: v for k, v in here.items() if k != "nchl_update"}
+    note = provenance.arithmetic_change(old, here, "nchl")
+    assert note is not None and "the NcHL update rank-8 gemm -> synapse loop" in note
+    assert provenance.arithmetic_change(old, here, "wnchl") is None
+    assert provenance.arithmetic_change(here, here, "nchl") is None
 
     run = tmp_path / "run"
     train(_cfg(run, gens=2), progress="off")

@@ -96,6 +96,11 @@ def _cpu_model() -> str:
     return platform.processor() or platform.machine()
 
 
+# How a single NcHL controller updates W (wnchl/models/nchl_update.py): its rounding is
+# part of a run's arithmetic. "rank-8 gemm" (one BLAS product a layer) until 2026-12-24.
+NCHL_UPDATE = "synapse loop"
+
+
 def arithmetic() -> dict[str, Any]:
     """What decides this process's floating-point results beyond the code: the CPU, the
     BLAS libraries' kernels (threadpoolctl) and numpy's enabled vector-maths targets."""
@@ -120,12 +125,18 @@ def arithmetic() -> dict[str, Any]:
         simd = [t for t in umath.__cpu_dispatch__ if features.get(t)]
     except Exception:  # noqa: BLE001 - an older or newer numpy keeps these elsewhere
         pass
-    return {"cpu": _cpu_model(), "blas": sorted(set(blas)), "numpy_simd": simd}
+    return {
+        "cpu": _cpu_model(),
+        "blas": sorted(set(blas)),
+        "numpy_simd": simd,
+        "nchl_update": NCHL_UPDATE,
+    }
 
 
-def arithmetic_change(then: Any, now: dict[str, Any]) -> str | None:
+def arithmetic_change(then: Any, now: dict[str, Any], model: str | None = None) -> str | None:
     """A one-line note when ``now`` (:func:`arithmetic`) would round differently from the
-    record ``then`` (a run's first session); None when they agree or ``then`` is unknown."""
+    record ``then`` (a run's first session) for a run of ``model``; None when they agree or
+    ``then`` is unknown."""
     if not isinstance(then, dict):
         return None
     diffs = []
@@ -134,6 +145,10 @@ def arithmetic_change(then: Any, now: dict[str, Any]) -> str | None:
         if isinstance(a, list) and a != b:
             shown = [", ".join(map(str, v)) or "none" for v in (a, list(b))]
             diffs.append(f"{what} {shown[0]} -> {shown[1]}")
+    if model == "nchl":  # records without the key were made by the gemm update
+        a, b = then.get("nchl_update", "rank-8 gemm"), now.get("nchl_update")
+        if a != b:
+            diffs.append(f"the NcHL update {a} -> {b}")
     if not diffs:
         return None
     return (

@@ -685,7 +685,7 @@ def resume(
             return _start(setup, run, progress, callback, start_genome(setup, run.path))
         state, book = ck.state, dict(ck.book)
         changed = provenance.arithmetic_change(
-            provenance.first_arithmetic(run.path), provenance.arithmetic()
+            provenance.first_arithmetic(run.path), provenance.arithmetic(), setup.cfg.model
         )
         if changed:
             print(changed, file=sys.stderr)

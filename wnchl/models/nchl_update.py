@@ -9,14 +9,16 @@ two give the same bits, on any CPU: no BLAS kernel is involved, whose summation 
 would depend on the machine (docs/reproducibility.md).
 
 Why not one BLAS product (``W += ½ U Vᵀ``, rank 8): on an AVX2 EPYC it took 200-450 µs
-for ant-high's 256 x 128 layer in float64 (sgemm: 24 µs), against ~15 µs for this loop;
-and its rounding changes with the BLAS kernel. Without a C compiler (or with
-``WNCHL_NCHL_KERNEL=0``) the numpy form runs: same bits, ~8 passes over W.
+for ant-high's 256 x 128 layer in float64 (sgemm: 24 µs), against 34 µs for this loop
+with its sizes constant (106 µs generic); and its rounding changes with the BLAS kernel.
+Without a C compiler (or with ``WNCHL_NCHL_KERNEL=0``) the numpy form runs: same bits,
+~8 passes over W.
 """
 
 from __future__ import annotations
 
 import os
+import sys
 from functools import cache
 from pathlib import Path
 from typing import Any
@@ -64,23 +66,32 @@ def _load(layers: Layers) -> tuple[Any, Any] | None:
     # model then leaves its row loop scalar; the dynamic one vectorises it across j (no
     # sum is reordered: the same bits). A compiler without the flag: plain -O2.
     path = None
-    for extra in (("-fvect-cost-model=dynamic",), ()):
-        try:
-            path = cbridge.build(
-                files,
-                ["nk_f64.c", "nk_f32.c"],
-                kind="shared",
-                output="libnchl_update.so",
-                flags=cbridge.STRICT + cbridge.OPT + extra,
-            )
-            break
-        except cbridge.BuildError:
-            continue
-    if path is None:
+    try:
+        for extra in (("-fvect-cost-model=dynamic",), ()):
+            try:
+                path = cbridge.build(
+                    files,
+                    ["nk_f64.c", "nk_f32.c"],
+                    kind="shared",
+                    output="libnchl_update.so",
+                    flags=cbridge.STRICT + cbridge.OPT + extra,
+                )
+                break
+            except cbridge.BuildError:
+                continue
+        if path is None:
+            return None
+        ffi = cffi.FFI()
+        ffi.cdef("\n".join(cdef))
+        return ffi, ffi.dlopen(str(path))
+    except (OSError, cffi.FFIError) as exc:  # an unwritable cache, a library that won't load
+        # numpy gives the same bits, only slower: say so once, never stop a run for it.
+        print(
+            f"note: the NcHL update kernel is not available here ({exc}); using numpy "
+            "(the same results, slower)",
+            file=sys.stderr,
+        )
         return None
-    ffi = cffi.FFI()
-    ffi.cdef("\n".join(cdef))
-    return ffi, ffi.dlopen(str(path))
 
 
 def load(layers: Layers = ()) -> tuple[Any, Any] | None:
