@@ -187,3 +187,33 @@ def test_an_ant_genome_scores_the_same_alone_and_anywhere_in_any_pool() -> None:
     assert len(set(want)) == len(want)  # distinct genomes, distinct scores
     assert [r.fitness for r in together] == want
     assert [pooled[k].fitness for k in np.argsort(order)] == want
+
+
+def test_ray_keeps_the_clis_sigterm_handler(monkeypatch) -> None:
+    # ray.init replaces SIGTERM's handler with its own sys.exit, which skipped the clean
+    # stop (checkpoint, resume hint, exit 143); the backend puts the caller's back.
+    import signal
+
+    from wnchl import parallel
+
+    class FakeRay:
+        def is_initialized(self) -> bool:
+            return False
+
+        def init(self, **kwargs) -> None:
+            signal.signal(signal.SIGTERM, lambda *a: None)  # what Ray does
+
+        def remote(self, **kwargs):
+            return lambda cls: type("Remote", (), {"remote": staticmethod(lambda *a: None)})
+
+    monkeypatch.setattr(parallel, "_import_ray", lambda: FakeRay())
+
+    def ours(signum, frame) -> None:
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, ours)
+    try:
+        parallel.RayBackend(EvalSpec(task="vsr-worm-high", model="nchl"), 2)
+        assert signal.getsignal(signal.SIGTERM) is ours
+    finally:
+        signal.signal(signal.SIGTERM, previous)

@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import math
 import os
+import signal
 import sys
+import threading
 from typing import Any
 
 import numpy as np
@@ -118,7 +120,13 @@ class RayBackend:
                 kwargs["num_cpus"] = self.workers
             else:
                 kwargs["address"] = address
+            # ray.init installs its own SIGTERM handler (sys.exit): keep the CLI's, which
+            # stops a run as Ctrl-C does, with its checkpoint written.
+            main = threading.current_thread() is threading.main_thread()
+            term = signal.getsignal(signal.SIGTERM) if main else None
             ray.init(**kwargs)
+            if term is not None:
+                signal.signal(signal.SIGTERM, term)
 
         @ray.remote(num_cpus=1)
         class _Actor:
