@@ -62,9 +62,14 @@ class Terminated(KeyboardInterrupt):
 
 
 _TERMINATED = [False]  # set by the handler: a command that caught the stop returns 130
+_OWNER = [0]  # the pid that installed the handler
 
 
 def _on_sigterm(signum: int, frame: object) -> None:
+    if os.getpid() != _OWNER[0]:  # a forked worker before its own reset: just end
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        os.kill(os.getpid(), signal.SIGTERM)
+        return
     _TERMINATED[0] = True
     raise Terminated
 
@@ -75,11 +80,14 @@ def main(argv: list[str] | None = None) -> int:
     name = ["wnchl"]
     _TERMINATED[0] = False
     previous = signal.getsignal(signal.SIGTERM)
-    try:
-        signal.signal(signal.SIGTERM, _on_sigterm)
-        installed = True
-    except ValueError:  # main() called from a thread other than the main one
-        installed = False
+    installed = False
+    if previous is not signal.SIG_IGN:  # an ignored SIGTERM stays ignored, as SIGINT does
+        try:
+            signal.signal(signal.SIGTERM, _on_sigterm)
+            installed = True
+            _OWNER[0] = os.getpid()
+        except ValueError:  # main() called from a thread other than the main one
+            pass
     try:
         rc = _run(argv, name)
     except KeyboardInterrupt:  # at any point, also while the command modules import
@@ -93,8 +101,9 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         if installed:  # (None: a handler not set from Python; the default is the nearest)
             signal.signal(signal.SIGTERM, signal.SIG_DFL if previous is None else previous)
-    # A command that stops cleanly (train: checkpoint written) catches the stop itself.
-    return 143 if rc == 130 and _TERMINATED[0] else rc
+    # A command that stops cleanly (train: checkpoint written) catches the stop itself;
+    # one that swallowed it somewhere still reports it.
+    return 143 if _TERMINATED[0] and rc in (0, 130) else rc
 
 
 def _run(argv: list[str] | None, name: list[str]) -> int:
