@@ -295,7 +295,7 @@ def test_float64_drift_beyond_the_floor_is_judged_one_step_at_a_time(monkeypatch
     the update, and the weights (1e3) amplify a one-ulp difference in an update on one
     trajectory and not the next. zoo:vsr-biped-high-nchl drifted 9.7e-9, 44x the floor,
     while the Python NcHL updated by one BLAS product; since Python runs the export's own
-    update loop (wnchl/models/nchl_update.py) it drifts 3e-10, within it (next test).
+    update loop (wnchl/models/nchl_update.py) it drifts 3e-10, within it.
     The case is made here for sure: Python's update is rounded up by one ulp every step
     (a correct update rounded another way), and the floor comes from unreordered copies
     of the same Python (0, so the bound is the fixed 1e-9). Set to Python's state each

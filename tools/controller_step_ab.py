@@ -29,7 +29,8 @@ import wnchl
 sizes = tuple(int(x) for x in sys.argv[2].split("-"))
 model, mw = sys.argv[3], (int(sys.argv[4]) or None)
 rng = np.random.default_rng(0)
-rules = rng.uniform(-0.1, 0.1, (sum(sizes), 5))
+from wnchl.nets import Net
+rules = rng.uniform(-0.1, 0.1, Net(sizes).table_shape(model))
 ctrl = wnchl.make_policy(model, sizes, rules, mw=mw).controller()
 obs = rng.uniform(-1, 1, (200, sizes[0]))
 for o in obs[:50]:
@@ -52,6 +53,8 @@ def main() -> int:
     ap.add_argument("--mw", type=int, default=0, help="WNcHL window (model wnchl)")
     ap.add_argument("--rounds", type=int, default=5)
     args = ap.parse_args()
+    if (args.model == "wnchl") != (args.mw > 0):
+        ap.error("--mw M goes with --model wnchl (and wnchl needs it)")
     trees = [str(Path(t).resolve()) for t in args.trees]
     for t in trees:
         if not (Path(t) / "wnchl" / "__init__.py").exists():
@@ -61,7 +64,11 @@ def main() -> int:
     for _ in range(args.rounds):
         for t in trees:
             cmd = [sys.executable, "-c", _CHILD, t, args.sizes, args.model, str(args.mw)]
-            out = json.loads(subprocess.run(cmd, check=True, capture_output=True).stdout)
+            done = subprocess.run(cmd, capture_output=True, text=True)
+            if done.returncode != 0:
+                print(f"controller_step_ab: {t}:\n{done.stderr}", file=sys.stderr)
+                return 1
+            out = json.loads(done.stdout)
             if not out["file"].startswith(t):
                 print(f"controller_step_ab: {t} imported {out['file']}", file=sys.stderr)
                 return 2

@@ -91,8 +91,9 @@ def check_output_dir(directory: str | os.PathLike, flag: str, names: Iterable[st
     existing = d.resolve()
     while not existing.exists():  # the directory is made later: its nearest ancestor
         existing = existing.parent
-    if existing.is_dir():
-        _probe(existing, f"{flag} {d}")
+    if not existing.is_dir():  # mkdir would fail there, after the work
+        raise OutputError(f"{flag} {d}: {existing} is not a directory")
+    _probe(existing, f"{flag} {d}")
     return d
 
 

@@ -537,6 +537,13 @@ def _setup(cfg: TrainConfig) -> _Setup:
     return _Setup(cfg, spec, pkw, dim, strategy)
 
 
+def first_generation_cost(cfg: TrainConfig) -> int:
+    """Evaluations of a run's first generation (population x episodes): no budget below
+    it trains anything (:func:`_setup` refuses one)."""
+    setup = _setup(dataclasses.replace(cfg, max_evals=None))
+    return int(setup.strategy.popsize) * cfg.episodes
+
+
 def start_genome(setup: _Setup, run_dir: Path | None = None) -> tuple[np.ndarray, Policy] | None:
     """The genome ``init_policy`` names (a policy file, a run directory's best.policy, or
     zoo:NAME), for this run's model, net and η, and its policy: the warm start's point.
@@ -710,8 +717,19 @@ def _loop(
     committed = written = (state, book)
     limit = cfg.gen_limit()
     bar = _Progress(progress, limit, cfg.max_evals, book)
-    backend = make_backend(cfg.backend, setup.spec, cfg.workers, cfg.address)
-    trackers = Trackers(cfg.trackers(), run.path, cfg.to_dict())
+    # Trackers first: one that cannot start (W&B without a login) must not leave the
+    # workers (or a local Ray) running.
+    try:
+        trackers = Trackers(cfg.trackers(), run.path, cfg.to_dict())
+    except BaseException:
+        bar.close()
+        raise
+    try:
+        backend = make_backend(cfg.backend, setup.spec, cfg.workers, cfg.address)
+    except BaseException:
+        trackers.close()
+        bar.close()
+        raise
     interrupted = False
     shown: np.ndarray | None = None  # the recommended solution last written
     try:

@@ -36,6 +36,7 @@ from wnchl.train import (
     EXECUTION_KEYS,
     LIMIT_KEYS,
     TrainConfig,
+    first_generation_cost,
     make_config,
     resume,
     train,
@@ -188,6 +189,12 @@ def advance(
     scores = read_scores(run_dir)
     _check_run_dir(run_dir, values)
     _keep_saved(run_dir, keep)
+    first = first_generation_cost(
+        make_config({**values, **execution, "max_evals": None, "gens": None}, source=str(run_dir))
+    )
+    if any(m < first for m in marks):  # an --arms override with a large population
+        say(f"{label}: marks below one generation ({first} evaluations) are skipped")
+        marks = [m for m in marks if m >= first]
     for mark in marks:
         if mark in scores:
             continue
