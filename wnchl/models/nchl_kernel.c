@@ -12,8 +12,15 @@
 #error "NK_REAL must be float or double"
 #endif
 
-/* The rule columns of the layer being updated (wnchl_update_rows reads them by macro). */
-static const NK_REAL *nk_eta, *nk_a, *nk_b, *nk_c, *nk_d;
+/* The rule columns of the layer being updated (wnchl_update_rows reads them by macro).
+ * One set per thread: cffi releases the GIL during a call, so two threads stepping two
+ * controllers must not see each other's rules. */
+#if defined(__GNUC__) || defined(__clang__)
+#define NK_TLS __thread
+#else
+#define NK_TLS /* a compiler without thread-local storage: one thread at a time */
+#endif
+static NK_TLS const NK_REAL *nk_eta, *nk_a, *nk_b, *nk_c, *nk_d;
 
 typedef struct {
     NK_REAL *w;
