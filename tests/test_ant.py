@@ -275,3 +275,21 @@ def test_render_command(tmp_path, capsys):
     assert "no renderer" in capsys.readouterr().err
     assert main(["render", str(path), "--out", str(tmp_path / "x.png")]) == 2
     assert ".gif" in capsys.readouterr().err
+
+
+def test_ant_step_before_reset_after_close_and_with_strings_are_clear_errors() -> None:
+    # Before: a step before reset ran from the saved world and scored -60605; after
+    # close it was pybullet's "Not connected"; strings were numpy's ValueError.
+    from wnchl.errors import WnchlError
+    from wnchl.gym_envs import make_ant_env
+
+    env = make_ant_env()
+    with pytest.raises(WnchlError, match="step called before reset"):
+        env.step(np.zeros(8))
+    env.reset(seed=0)
+    with pytest.raises(WnchlError, match="action must be 8 real numbers"):
+        env.step(np.array(["a"] * 8))
+    env.step(np.zeros(8))
+    env.close()
+    with pytest.raises(WnchlError, match="AntEnv is closed"):
+        env.step(np.zeros(8))

@@ -361,3 +361,13 @@ def test_live_host_firmware_drives_the_episode_runner():
             np.testing.assert_array_equal(got, want)
         else:
             assert np.abs(got - want).max() < 1e-5
+
+
+@pytest.mark.parametrize("arithmetic", ["fixed", "float"])
+def test_both_arithmetics_refuse_what_is_not_an_observation_alike(arithmetic) -> None:
+    ctrl = random_policy("wnchl").controller(arithmetic=arithmetic)
+    ctrl.reset()
+    n = ctrl.n_in if hasattr(ctrl, "n_in") else random_policy("wnchl").sizes[0]
+    for bad in (["a"] * n, [[1.0, 2.0], [3.0]], np.ones(n) * 1j):  # complex: was dropped
+        with pytest.raises(WnchlError, match="real numbers"):
+            ctrl.step(bad)

@@ -121,7 +121,12 @@ class FixedBase:
         self._reset()
 
     def step(self, obs: np.ndarray) -> np.ndarray:
-        x = np.asarray(obs)
+        try:  # what the float controllers accept and refuse, in the same words
+            x = np.asarray(obs)
+        except (TypeError, ValueError) as e:  # ragged lists
+            raise WnchlError(f"observation must be {self._shape} real numbers: {e}") from None
+        if x.dtype.kind not in "biuf":  # strings, objects, complex numbers
+            raise WnchlError(f"observation must be {self._shape} real numbers, got {x.dtype}")
         if x.shape != self._shape:
             raise WnchlError(f"observation must have shape {self._shape}, got {x.shape}")
         a0, bad = observations(

@@ -127,6 +127,9 @@ class PlasticBase:
         self._reset()
 
     def step(self, obs: np.ndarray) -> np.ndarray:
+        if getattr(obs, "dtype", None) is not None and obs.dtype.kind == "c":  # the cast
+            # would drop the imaginary part with a warning (a complex list fails the cast)
+            raise WnchlError(f"observation must be {self._obs_shape} real numbers, got complex")
         try:
             if self.dtype == np.float32 and getattr(obs, "dtype", None) != np.float32:
                 with np.errstate(over="ignore"):  # beyond float32: inf, then counted as bad

@@ -201,6 +201,7 @@ class AntEnv(gymnasium.Env):
         self._build()
         self._initial_z: float | None = 0.0  # None until the first state after reset
         self._potential = 0.0
+        self._stepping = False  # reset() starts an episode; step() before it is a mistake
         self._steps = 0
         self._feet_contact = [0.0] * 4
         self._nan_seen = False
@@ -289,6 +290,7 @@ class AntEnv(gymnasium.Env):
             if q.shape != (ACT_SIZE,) or not np.isfinite(q).all():
                 raise WnchlError(f"ant reset: qpos must be 8 finite joint angles, got {q.shape}")
         cid = self._cid
+        self._stepping = True
         pb.restoreState(self._state_id, physicsClientId=cid)
         self._world_settings()
         # One call each for the 8 joints (the original makes 16): the same pose and motors.
@@ -319,7 +321,13 @@ class AntEnv(gymnasium.Env):
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
         """Apply torques ``250·clip(a, -1, 1)``, advance 0.0165 s, observe and score."""
+        if not self._stepping:  # also after close(): as VSREnv and Gymnasium's order check
+            raise WnchlError(
+                "AntEnv is closed" if self._cid < 0 else "AntEnv.step called before reset"
+            )
         a = np.asarray(action)
+        if a.dtype.kind not in "biuf":
+            raise WnchlError(f"ant step: action must be 8 real numbers, got {a.dtype}")
         if a.dtype != np.float32 and a.dtype != np.float64:
             a = a.astype(np.float64)
         if a.shape != (ACT_SIZE,):
@@ -381,6 +389,7 @@ class AntEnv(gymnasium.Env):
         return _grab(self, self._width, self._height)
 
     def close(self) -> None:
+        self._stepping = False
         if self._cid >= 0:
             pb.disconnect(physicsClientId=self._cid)
             self._cid = -1
