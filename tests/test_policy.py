@@ -210,3 +210,10 @@ def test_save_refuses_what_load_would_refuse_and_meta_keys_must_be_strings(tmp_p
     meta = {"a": [1, {"b": 2}], "t": "x"}
     wnchl.make_policy("nchl", (4, 3, 2), rules, meta=meta).save(tmp_path / "ok.policy")
     assert wnchl.load_policy(tmp_path / "ok.policy").meta == meta
+
+
+def test_with_model_refuses_a_window_for_a_model_without_one() -> None:
+    pol = wnchl.make_policy("wnchl", (4, 3, 2), np.zeros((9, 5)), mw=2)
+    with pytest.raises(wnchl.WnchlError, match="mw goes with model wnchl"):
+        pol.with_model("nchl", mw=3)  # was silently dropped
+    assert pol.with_model("nchl").mw is None and pol.with_model("wnchl", mw=4).mw == 4

@@ -95,6 +95,8 @@ class Policy:
         check_model(model)
         if (model == "hl") != (self.model == "hl"):
             raise WnchlError(f"cannot convert a {self.model} policy to {model}: rule tables differ")
+        if mw is not None and model != "wnchl":
+            raise ArgumentError(f"mw goes with model wnchl (a window length), not {model}")
         if model == "wnchl":
             return make_policy(
                 model,
@@ -379,8 +381,10 @@ def batch_controller(
 ) -> AnyController:
     """One population-batched controller for P policies of the same kind and shape.
 
-    ``step`` takes a (P, n_0) batch and returns (P, n_L); row i equals policy i's
-    single controller.
+    ``step`` takes a (P, n_0) batch and returns (P, n_L); row i is policy i's single
+    controller to rounding (HL and fixed point: bit for bit; NcHL and WNcHL float sum in
+    another order, within ~1e-14 in float64 and ~1e-6 in float32), and does not depend
+    on P or on the other rows.
     """
     if isinstance(policies, Policy) or not isinstance(policies, list | tuple):
         raise ArgumentError(f"policies must be a list of Policy, got {type(policies).__name__}")
