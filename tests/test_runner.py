@@ -119,6 +119,17 @@ def test_unknown_task_is_a_clear_error() -> None:
         wnchl.make_task("no-such-task")
 
 
+def test_a_factory_that_returns_no_task_is_a_clear_error() -> None:
+    from wnchl.tasks import base
+
+    wnchl.register_task("returns-none", lambda name, **kw: None)
+    try:
+        with pytest.raises(wnchl.WnchlError, match="its factory returned NoneType, not a Task"):
+            wnchl.make_task("returns-none")  # make_task returned None before
+    finally:
+        base._EXACT.pop("returns-none", None)
+
+
 @pytest.mark.parametrize(
     "args,kwargs,message",
     [

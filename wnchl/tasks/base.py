@@ -235,7 +235,7 @@ def make_task(name: str, **kwargs: Any) -> Task:
         factory = next((f for p, f in _PREFIX.items() if name.startswith(p)), None)
     if factory is not None:
         try:
-            return factory(name, **kwargs)
+            task = factory(name, **kwargs)
         except TypeError as exc:  # a task option this task does not have, or of a wrong type
             if "unexpected keyword argument" not in str(exc):
                 raise ArgumentError(f"task {name}: bad option ({exc})") from None
@@ -245,5 +245,8 @@ def make_task(name: str, **kwargs: Any) -> Task:
             if isinstance(exc, WnchlError):
                 raise
             raise ArgumentError(f"task {name}: bad option ({exc})") from None
+        if not isinstance(task, Task):  # a registered factory must build one
+            raise WnchlError(f"task {name}: its factory returned {type(task).__name__}, not a Task")
+        return task
     known = ", ".join(task_names()) or "none"
     raise WnchlError(f"unknown task {name!r} (known: {known})")
