@@ -416,7 +416,7 @@ class WNcHL(PlasticBase):
         np.multiply(post, vq, out=vb)
         self._advance(k)
         self._pre = pres
-        return out.copy()
+        return out  # a view of slot k; Controller.step hands the caller a copy
 
     # --- compact caches (single controller, mid-sized window) -------------------------
     def _init_compact_caches(self) -> None:
@@ -536,4 +536,4 @@ class WNcHL(PlasticBase):
             self.filled += 1
             self._set_k()
         self._pre = pres
-        return out.copy()
+        return out  # Controller.step hands the caller a copy
