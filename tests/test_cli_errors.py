@@ -184,10 +184,9 @@ def test_ctrl_c_early_is_interrupted_exit_130(tmp_path: Path) -> None:
         assert proc.stderr.count("\n") == 1 and "interrupted" in proc.stderr, proc.stderr
 
 
-@pytest.mark.slow
-def test_killing_a_run_ends_its_workers_quietly(tmp_path: Path) -> None:
-    out = tmp_path / "run"
-    argv = ["train", *TOY, "--task-arg", "steps=1500", "--pop", "16", "--gens", "50"]
+def _running(argv: list[str], out: Path, logged: int) -> subprocess.Popen:
+    """`wnchl ARGV --workers 2 --out OUT` in a child process, once it has logged
+    ``logged`` generations (stderr piped, as text)."""
     code = "import sys; from wnchl.cli import main; sys.exit(main(sys.argv[1:]))"
     proc = subprocess.Popen(
         [sys.executable, "-c", code, *argv, "--workers", "2", "--out", str(out)],
@@ -197,8 +196,17 @@ def test_killing_a_run_ends_its_workers_quietly(tmp_path: Path) -> None:
         text=True,
     )
     deadline = time.time() + 120
-    while not ((out / "log.jsonl").exists() and read_log(out)) and time.time() < deadline:
+    while not ((out / "log.jsonl").exists() and len(read_log(out)) >= logged):
+        assert time.time() < deadline and proc.poll() is None, "the run did not get going"
         time.sleep(0.05)
+    return proc
+
+
+@pytest.mark.slow
+def test_killing_a_run_ends_its_workers_quietly(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    argv = ["train", *TOY, "--task-arg", "steps=1500", "--pop", "16", "--gens", "50"]
+    proc = _running(argv, out, logged=1)
     time.sleep(0.3)  # the workers are in the middle of generation 1
     proc.send_signal(signal.SIGKILL)
     proc.wait()
@@ -217,18 +225,7 @@ def test_sigterm_stops_a_run_as_ctrl_c_does_exit_143(tmp_path: Path) -> None:
 
     out = tmp_path / "run"
     argv = ["train", *TOY, "--task-arg", "steps=1500", "--pop", "16", "--gens", "40"]
-    code = "import sys; from wnchl.cli import main; sys.exit(main(sys.argv[1:]))"
-    proc = subprocess.Popen(
-        [sys.executable, "-c", code, *argv, "--workers", "2", "--out", str(out)],
-        env=ENV,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    deadline = time.time() + 120
-    while not ((out / "log.jsonl").exists() and len(read_log(out)) >= 2):
-        assert time.time() < deadline and proc.poll() is None
-        time.sleep(0.05)
+    proc = _running(argv, out, logged=2)
     proc.send_signal(signal.SIGTERM)
     t0 = time.time()
     err = proc.stderr.read()  # EOF once the parent and its workers are gone
