@@ -26,13 +26,18 @@ STUDY+=(--progress lines)
 "${STUDY[@]}" --stage screen --arms es1-reeval --runs 5
 "${STUDY[@]}" --stage rq2
 
-# 2. The screen's other arms, 2 seeds each at 10k (~12 x 1.5 h).
+# 2. The goal's number (issue 11: NcHL >= 1000 within 25k): the ant-fast recipe,
+#    es1-reeval, to 25k x 3 seeds, ahead of the screen's last arms (it leads the screen,
+#    and is the RQ2 arm either way). ~3 x 20-35 min on a fast host.
+"${STUDY[@]}" --stage confirm --arms es1-reeval
+
+# 3. The screen's other arms, 2 seeds each at 10k (~12 x 1.5 h).
 "${STUDY[@]}" --stage screen
 
-# 3. Confirm: the screen's two best arms to 25k x 3 seeds (es1-reeval seed 0 is at 14.3k).
+# 4. Confirm: the screen's two best arms to 25k x 3 seeds (es1-reeval seed 0 is at 14.3k).
 "${STUDY[@]}" --stage confirm
 
-# 4. Transfer: the confirm winner on ant-high, both WNcHL M_w = 2 nets (3 seeds to 25k)
+# 5. Transfer: the confirm winner on ant-high, both WNcHL M_w = 2 nets (3 seeds to 25k)
 #    and the two VSR presets (3 seeds to 5k); then RQ2 over everything on disk.
 "${STUDY[@]}" --stage transfer
 "${STUDY[@]}" --stage rq2
