@@ -77,6 +77,12 @@ def test_the_arithmetic_record_names_the_kernels_and_a_changed_one_is_noted_on_r
     assert note is not None and "the NcHL update rank-8 gemm -> synapse loop" in note
     assert provenance.arithmetic_change(old, here, "wnchl") is None
     assert provenance.arithmetic_change(here, here, "nchl") is None
+    # The same for WNcHL's row-by-row products, which round otherwise from 8 slots on.
+    old = {k: v for k, v in here.items() if k != "wnchl_products"}
+    note = provenance.arithmetic_change(old, here, "wnchl", 8)
+    assert note is not None and "the WNcHL products 2-row -> rows" in note
+    assert provenance.arithmetic_change(old, here, "wnchl", 2) is None  # same bits below 8
+    assert provenance.arithmetic_change(old, here, "nchl") is None
 
     run = tmp_path / "run"
     train(_cfg(run, gens=2), progress="off")

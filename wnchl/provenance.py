@@ -99,6 +99,9 @@ def _cpu_model() -> str:
 # How a single NcHL controller updates W (wnchl/models/nchl_update.py): its rounding is
 # part of a run's arithmetic. "rank-8 gemm" (one BLAS product a layer) until 2026-12-24.
 NCHL_UPDATE = "synapse loop"
+# How WNcHL takes its skinny products (wnchl/models/wnchl.py): "2-row" until 2026-12-24;
+# windows below WINDOW_ROWS_MIN_K slots round as before.
+WNCHL_PRODUCTS = "rows"
 
 
 def arithmetic() -> dict[str, Any]:
@@ -130,13 +133,16 @@ def arithmetic() -> dict[str, Any]:
         "blas": sorted(set(blas)),
         "numpy_simd": simd,
         "nchl_update": NCHL_UPDATE,
+        "wnchl_products": WNCHL_PRODUCTS,
     }
 
 
-def arithmetic_change(then: Any, now: dict[str, Any], model: str | None = None) -> str | None:
+def arithmetic_change(
+    then: Any, now: dict[str, Any], model: str | None = None, mw: int | None = None
+) -> str | None:
     """A one-line note when ``now`` (:func:`arithmetic`) would round differently from the
-    record ``then`` (a run's first session) for a run of ``model``; None when they agree or
-    ``then`` is unknown."""
+    record ``then`` (a run's first session) for a run of ``model`` (window ``mw``); None
+    when they agree or ``then`` is unknown."""
     if not isinstance(then, dict):
         return None
     diffs = []
@@ -149,6 +155,12 @@ def arithmetic_change(then: Any, now: dict[str, Any], model: str | None = None) 
         a, b = then.get("nchl_update", "rank-8 gemm"), now.get("nchl_update")
         if a != b:
             diffs.append(f"the NcHL update {a} -> {b}")
+    from wnchl.models.wnchl import WINDOW_ROWS_MIN_K
+
+    if model == "wnchl" and mw is not None and mw >= WINDOW_ROWS_MIN_K:
+        a, b = then.get("wnchl_products", "2-row"), now.get("wnchl_products")
+        if a != b:
+            diffs.append(f"the WNcHL products {a} -> {b}")
     if not diffs:
         return None
     return (

@@ -692,7 +692,10 @@ def resume(
             return _start(setup, run, progress, callback, start_genome(setup, run.path))
         state, book = ck.state, dict(ck.book)
         changed = provenance.arithmetic_change(
-            provenance.first_arithmetic(run.path), provenance.arithmetic(), setup.cfg.model
+            provenance.first_arithmetic(run.path),
+            provenance.arithmetic(),
+            setup.cfg.model,
+            setup.cfg.mw,
         )
         if changed:
             print(changed, file=sys.stderr)

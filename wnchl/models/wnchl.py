@@ -53,6 +53,15 @@ from wnchl.nets import Net
 # counts, and the window is half the bytes). Then window sums, as for every batch.
 SLOT_CACHE_MAX_MW = 10
 COMPACT_CACHE_MAX_BYTES = 2 << 20
+# From this many filled slots on, the skinny products are taken one row at a time:
+# OpenBLAS runs a 2-row product through gemm's small-m path, 2-4x slower than two 1-row
+# ones (10.4 vs 5.0 µs for (2 x 100) · (100 x 256) on an AVX-512 EPYC; ant-high at M_w =
+# 97: single 53 -> 38 µs, batched P = 8 42 -> 28 µs a controller). Below, the extra calls
+# cost more than they save (the M_w sweep of bench/bench_scaling.py: single compact
+# caches even at 32, 10 % dearer at 12; batches even at 8). The same sums, other rounding
+# (tests/test_models.py bounds both against the naive rebuild); M_w = 2 keeps its bits.
+COMPACT_ROWS_MIN_K = 32
+WINDOW_ROWS_MIN_K = 8
 
 
 def compact_cache_bytes(net: Net, mw: int, itemsize: int) -> int:
@@ -277,13 +286,21 @@ class WNcHL(PlasticBase):
             pr, po = slice(off[l - 1], off[l]), slice(off[l], off[l + 1])
             xc, g, h = self._bufs[l - 1]
             cur = self._cur
+            gk = g[:, :, :k]
+            # Row r of [x∘ηC; x∘C], of [S_C; T_C] and of [H_S; H_T] (WINDOW_ROWS_MIN_K).
+            rows = tuple(
+                (xc[0, r], gk[0, r], h[0, r])
+                if one
+                else (xc[:, r : r + 1], gk[:, r : r + 1], h[:, r : r + 1])
+                for r in (0, 1)
+            )
             layers.append(
                 (
                     m(cur[:, pr]) if one else cur[:, None, pr],  # x, broadcast over [ηC, C]
                     m(self._pc[:, :, pr]),
                     m(xc),
                     m(win[:, :, pr].transpose(0, 2, 1)),  # (n_in, K)
-                    m(g[:, :, :k]),
+                    m(gk),
                     m(win[:, :, po]),  # (K, n_out)
                     m(h),
                     m(self._yc[:, :, po]),
@@ -294,6 +311,7 @@ class WNcHL(PlasticBase):
                     m(self._c8[:, :, 0]) if one else self._c8.transpose(0, 2, 1),
                     m(self._cf[:, 6:14, po]),
                     m(cur[:, po]),
+                    rows if k >= WINDOW_ROWS_MIN_K else None,
                 )
             )
         pbar = m(self._pbar)
@@ -320,10 +338,16 @@ class WNcHL(PlasticBase):
             self._sum_pbar()
             np.multiply(pab, pbar_b, out=cf47)
             quantized = self.activation_dtype != "float"
-            for x, pc, xc, wpt, g, wpo, h, yc, y68, pm, xcol, c6, c8, y, dst in layers:
+            for x, pc, xc, wpt, g, wpo, h, yc, y68, pm, xcol, c6, c8, y, dst, rows in layers:
                 np.multiply(pc, x, out=xc)
-                np.matmul(xc, wpt, out=g)
-                np.matmul(g, wpo, out=h)
+                if rows is None:
+                    np.matmul(xc, wpt, out=g)
+                    np.matmul(g, wpo, out=h)
+                else:
+                    for xr, gr, _ in rows:
+                        np.matmul(xr, wpt, out=gr)
+                    for _, gr, hr in rows:
+                        np.matmul(gr, wpo, out=hr)
                 np.multiply(yc, h, out=y68)
                 np.matmul(pm, xcol, out=c6)
                 z = np.matmul(c8, y)
@@ -515,10 +539,17 @@ class WNcHL(PlasticBase):
             np.multiply(e_a, pbar_pre, out=e_2)
             np.multiply(v_b, pbar_post, out=v_0)
             quantized = self.activation_dtype != "float"
+            by_rows = self.filled >= COMPACT_ROWS_MIN_K
             for eta, x, ex, xc, et, g, v, h, eta_post, h0, h1, dst in layers:
                 np.multiply(eta, x, out=ex)
-                np.matmul(xc, et, out=g)
-                np.matmul(g, v, out=h)
+                if by_rows:
+                    np.matmul(ex, et, out=g[0])
+                    np.matmul(x, et, out=g[1])
+                    np.matmul(g[0], v, out=h0)
+                    np.matmul(g[1], v, out=h1)
+                else:
+                    np.matmul(xc, et, out=g)
+                    np.matmul(g, v, out=h)
                 np.multiply(eta_post, h1, out=h1)
                 z = np.add(h0, h1)
                 pres.append(z)
