@@ -128,6 +128,7 @@ PROBES = [
     (lambda: wnchl.make_policy("nchl", SIZES, _Z, eta="x"), "eta must be a real number"),
     (lambda: wnchl.make_policy("nchl", SIZES, _Z, seed="x"), "seed must be an integer"),
     (lambda: wnchl.make_policy("nchl", SIZES, _Z, w0="uniform", seed=-1), "seed must be >= 0"),
+    (lambda: wnchl.make_policy("wnchl", SIZES, _Z, mw=2, w0="uniform"), "has no weights"),
     (lambda: wnchl.make_policy("nchl", SIZES, _Z, task=5), "task must be a task name"),
     (lambda: wnchl.make_policy("nchl", SIZES, _Z, meta="ab"), "meta must be a dict"),
     (lambda: wnchl.make_policy("nchl", SIZES, _Z, meta={"a": {1}}), "JSON-serialisable"),

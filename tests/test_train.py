@@ -393,6 +393,7 @@ def test_cli_train_eval_plot_end_to_end(tmp_path: Path, capsys) -> None:
         ("task = 'toy-target'\nepisodes = 'ten'\n", "'episodes' must be int, got 'ten'"),
         ("task = 'toy-target'\nes = 'es3'\n", "es must be one of"),
         ("task = 'toy-target'\nmodel = 'wnchl'\n", "model wnchl needs --mw"),
+        ("task = 'toy-target'\nmodel = 'wnchl'\nmw = 2\nw0 = 'uniform'\n", "wnchl has no weights"),
         ("task = 'toy-target'\nsigma = true\n", "'sigma' must be float"),
         ("task = 'toy-target'\nes = 'es1'\nlr = 0.1\n", "strategy es1 does not take lr"),
         ("task = 'toy-target\n", "invalid config file"),

@@ -285,6 +285,10 @@ def make_policy(
         raise WnchlError(f"mw only applies to wnchl, not {model}")
     if w0 not in W0_INITS:
         raise WnchlError(f"w0 must be one of {', '.join(W0_INITS)}, got {w0!r}")
+    if model == "wnchl" and w0 != "zeros":
+        raise WnchlError(
+            f"w0 only applies to hl and nchl: a wnchl policy has no weights, got {w0!r}"
+        )
     check_input_activation(input_activation)
     if task is not None and not isinstance(task, str):
         raise ArgumentError(f"task must be a task name (str) or None, got {task!r}")

@@ -324,6 +324,10 @@ def validate(cfg: TrainConfig) -> None:
     if cfg.model == "wnchl":
         need(cfg.mw is not None, "model wnchl needs --mw M (window length >= 1)")
         check_mw(cfg.mw, error=ConfigError)
+        need(
+            cfg.w0 == "zeros",
+            f"w0 only applies to hl and nchl: wnchl has no weights, got {cfg.w0!r}",
+        )
     else:
         need(cfg.mw is None, f"mw only applies to model wnchl, not {cfg.model}")
 
