@@ -7,10 +7,11 @@ and fitness equal to 1e-6 relative; float32 lockstep <= 1e-4 (fitness reported).
 Exit code 1 when a tolerance fails.
 
 ``--dtype`` defaults to float32, the export's own default: what ships is what is
-checked. float32 arithmetic cannot be held to a closed-loop fitness tolerance (the
-simulators amplify its rounding), so a float32 check on the host also checks the
-float64 build of the same export (lockstep <= 1e-9, closed-loop fitness to 1e-6):
-the semantics stay gated. ``--dtype float64`` runs the float64 check alone.
+checked. The float32 closed loop is held to 1e-4 relative fitness (chaotic episodes to
+the TOST below); float32 rounding is what the simulators amplify, so a float32 check on
+the host also checks the float64 build of the same export (lockstep <= 1e-9,
+closed-loop fitness to 1e-6): the semantics stay gated. ``--dtype float64`` runs the
+float64 check alone.
 
 ``--arithmetic fixed`` checks the integer export (``--activation-dtype int8|int16``;
 default: the arithmetic the policy was trained with): every action must be bit-identical
