@@ -241,6 +241,12 @@ def test_report_only_tabulates_a_stage_under_way_and_trains_nothing(tmp_path: Pa
     best_mark = max(scores, key=lambda m: (scores[m]["mean"], -m))
     best = __import__("wnchl").load_policy(run / "best_tested.policy")
     assert best.meta["mark"] == best_mark and best.meta["test_mean"] == scores[best_mark]["mean"]
+    # The per-run table names that mark, and every run that has a test record.
+    b = scores[best_mark]
+    assert f"| {b['mean']:.0f} ± {b['std']:.0f} @ {best_mark} |" in md
+    per_run = md.split("Per run")[1].split("Arms")[0]
+    assert per_run.count("| ant-medium | nchl | `es1` | ") == 2
+    assert "`pgpe`" not in per_run  # not started: no row
 
 
 def test_transfer_tasks_keeps_only_those_targets(tmp_path: Path, capsys) -> None:

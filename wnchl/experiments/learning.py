@@ -461,6 +461,29 @@ def summarise(groups: dict[str, dict[str, Any]], marks: Sequence[int]) -> list[d
     return rows
 
 
+def per_run_lines(groups: dict[str, dict[str, Any]], marks: Sequence[int]) -> list[str]:
+    """A markdown table with one row per run: its own test score (mean ± std over the
+    held-out episodes) at each mark, its best mark so far, evaluations and wall time."""
+    head = ["task", "net", "arm", "seed", *[f"test @ {m}" for m in marks]]
+    head += ["best mark", "evaluations", "train wall time"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * 4 + "---:|" * (len(head) - 4)]
+    for g in groups.values():
+        for seed in sorted(g["seeds"]):
+            recs = g["seeds"][seed]
+            if not recs:
+                continue
+            cells = [g["task"], g["model"], f"`{g['arm']}`", str(seed)]
+            for m in marks:
+                r = _at(recs, m)
+                cells.append("-" if r is None else f"{r['mean']:.0f} ± {r['std']:.0f}")
+            best = max(recs, key=lambda r: r["mean"])
+            cells.append(f"{best['mean']:.0f} ± {best['std']:.0f} @ {best['mark']}")
+            last = recs[-1]
+            cells += [str(last["evaluations"]), f"{last['wall_time'] / 60:.0f} min"]
+            lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
 def _cell(v: tuple[float, float, int] | None) -> str:
     if v is None:
         return "-"
@@ -570,6 +593,11 @@ def write_report(
         "elite (ES1). Wall time: training only, per run, mean over seeds.",
         "",
         *lines,
+        "",
+        "Per run (test = mean ± std over the held-out episodes; best mark = the highest "
+        "test mean so far, the solution `wnchl zoo add` takes):",
+        "",
+        *per_run_lines(groups, marks),
         "",
         "Arms (`wnchl train` settings on top of the task's):",
         "",
