@@ -187,3 +187,13 @@ def test_export_names_in_the_runtimes_namespace_are_refused(name: str) -> None:
         check_name(name)
     assert check_name("wnchlx") == "wnchlx"
     assert check_name("wnchl_vsr_worm_low") == "wnchl_vsr_worm_low"  # its macros are its own
+
+
+def test_a_wnchl_file_written_with_w0_uniform_still_loads(tmp_path: Path) -> None:
+    """Files from before wnchl refused w0 = "uniform" (which it ignored) load as zeros."""
+    path = _write(tmp_path / "old.policy", meta={"model": "wnchl", "mw": 2, "w0": "uniform"})
+    p = wnchl.load_policy(path)
+    assert (p.model, p.mw, p.w0) == ("wnchl", 2, "zeros")
+    assert np.array_equal(p.rules, _good().rules)
+    with pytest.raises(WnchlError, match="has no weights"):  # but no new one is made
+        wnchl.make_policy("wnchl", SIZES, p.rules, mw=2, w0="uniform")

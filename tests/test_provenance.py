@@ -77,11 +77,18 @@ def test_the_arithmetic_record_names_the_kernels_and_a_changed_one_is_noted_on_r
     assert note is not None and "the NcHL update rank-8 gemm -> synapse loop" in note
     assert provenance.arithmetic_change(old, here, "wnchl") is None
     assert provenance.arithmetic_change(here, here, "nchl") is None
-    # The same for WNcHL's row-by-row products, which round otherwise from 8 slots on.
+    assert provenance.arithmetic_change(old, here, "nchl", fixed=True) is None  # integers
+    # The same for WNcHL's row-by-row products, where a training controller takes them:
+    # compact caches from 32 slots, window sums (caches over 2 MiB) from 8, slot caches
+    # (M_w <= 10) never.
     old = {k: v for k, v in here.items() if k != "wnchl_products"}
-    note = provenance.arithmetic_change(old, here, "wnchl", 8)
-    assert note is not None and "the WNcHL products 2-row -> rows" in note
-    assert provenance.arithmetic_change(old, here, "wnchl", 2) is None  # same bits below 8
+    ant = (28, 256, 128, 8)
+    for mw, told in ((2, False), (10, False), (31, False), (32, True), (400, True)):
+        note = provenance.arithmetic_change(old, here, "wnchl", mw=mw, sizes=ant)
+        assert (note is not None) == told, mw
+        if told:
+            assert note is not None and "the WNcHL products 2-row -> rows" in note
+    assert provenance.arithmetic_change(old, here, "wnchl", mw=400, sizes=ant, fixed=True) is None
     assert provenance.arithmetic_change(old, here, "nchl") is None
 
     run = tmp_path / "run"
@@ -248,3 +255,18 @@ def test_a_missing_tracker_package_is_a_one_line_error_before_training(
     with pytest.raises(ConfigError, match=r"--tensorboard needs tensorboardX: pip install"):
         train(_cfg(tmp_path / "run", tensorboard=True), progress="off")
     assert not (tmp_path / "run").exists()  # refused before the run directory was made
+
+
+def test_a_wnchl_run_recorded_with_w0_uniform_resumes_as_zeros(tmp_path: Path, capsys) -> None:
+    """Runs from before wnchl refused w0 = "uniform" (ignored then) continue, with a note."""
+    from wnchl.checkpoint import read_checkpoint, write_checkpoint
+
+    run = tmp_path / "run"
+    train(_cfg(run, model="wnchl", mw=2, gens=2), progress="off")
+    ck = read_checkpoint(run)
+    write_checkpoint(run, config={**ck.config, "w0": "uniform"}, state=ck.state, book=ck.book)
+    capsys.readouterr()
+    resume(run, overrides={"gens": 3}, progress="off")
+    assert "note: w0 = 'uniform' ignored (wnchl has no weights)" in capsys.readouterr().err
+    assert read_checkpoint(run).config["w0"] == "zeros"
+    assert [r["gen"] for r in read_log(run)] == [0, 1, 2]  # continued, not restarted

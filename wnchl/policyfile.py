@@ -24,6 +24,7 @@ import numpy as np
 
 from wnchl.errors import ArgumentError, PolicyFileError
 from wnchl.limits import MAX_SYNAPSES
+from wnchl.vocab import W0_INITS
 
 FORMAT = "wnchl-policy"
 VERSION = 1
@@ -156,13 +157,17 @@ def policy_kwargs(meta: dict[str, Any], path: Path) -> dict[str, Any]:
         raise PolicyFileError(
             f"{path}: inconsistent policy file (sizes must be integers, got {sizes!r})"
         )
+    model = _field(meta, "model", (str,), None, path)
+    w0 = _field(meta, "w0", (str,), "zeros", path)
+    if model == "wnchl" and w0 in W0_INITS:  # written before wnchl refused a w0 it ignored
+        w0 = "zeros"
     return dict(
-        model=_field(meta, "model", (str,), None, path),
+        model=model,
         sizes=tuple(sizes),
         mw=_field(meta, "mw", (int, None), None, path),
         eta=_field(meta, "eta", (int, float, None), None, path),
         input_activation=_field(meta, "input_activation", (str,), "tanh", path),
-        w0=_field(meta, "w0", (str,), "zeros", path),
+        w0=w0,
         seed=_field(meta, "seed", (int,), 0, path),
         task=_field(meta, "task", (str, None), None, path),
         meta=_field(meta, "meta", (dict, None), None, path) or {},

@@ -137,12 +137,34 @@ def arithmetic() -> dict[str, Any]:
     }
 
 
+def _wnchl_rows_change_bits(sizes: tuple[int, ...] | None, mw: int | None) -> bool:
+    """Whether a float WNcHL training controller (single, float64) of this net and window
+    takes the row-by-row products at some step: compact caches from 32 filled slots,
+    window sums from 8; slot caches never."""
+    from wnchl.models.wnchl import COMPACT_ROWS_MIN_K, WINDOW_ROWS_MIN_K, choose_form
+    from wnchl.nets import Net
+
+    if sizes is None or mw is None:
+        return False
+    form = choose_form(Net(tuple(sizes)), mw, False, 8)
+    if form == "compact caches":
+        return mw >= COMPACT_ROWS_MIN_K
+    return form == "window" and mw >= WINDOW_ROWS_MIN_K
+
+
 def arithmetic_change(
-    then: Any, now: dict[str, Any], model: str | None = None, mw: int | None = None
+    then: Any,
+    now: dict[str, Any],
+    model: str | None = None,
+    *,
+    mw: int | None = None,
+    sizes: tuple[int, ...] | None = None,
+    fixed: bool = False,
 ) -> str | None:
     """A one-line note when ``now`` (:func:`arithmetic`) would round differently from the
-    record ``then`` (a run's first session) for a run of ``model`` (window ``mw``); None
-    when they agree or ``then`` is unknown."""
+    record ``then`` (a run's first session) for a run of ``model`` (net ``sizes``, window
+    ``mw``; ``fixed``: integer arithmetic, which none of these change); None when they
+    agree or ``then`` is unknown."""
     if not isinstance(then, dict):
         return None
     diffs = []
@@ -151,13 +173,11 @@ def arithmetic_change(
         if isinstance(a, list) and a != b:
             shown = [", ".join(map(str, v)) or "none" for v in (a, list(b))]
             diffs.append(f"{what} {shown[0]} -> {shown[1]}")
-    if model == "nchl":  # records without the key were made by the gemm update
+    if model == "nchl" and not fixed:  # records without the key: the gemm update
         a, b = then.get("nchl_update", "rank-8 gemm"), now.get("nchl_update")
         if a != b:
             diffs.append(f"the NcHL update {a} -> {b}")
-    from wnchl.models.wnchl import WINDOW_ROWS_MIN_K
-
-    if model == "wnchl" and mw is not None and mw >= WINDOW_ROWS_MIN_K:
+    if model == "wnchl" and not fixed and _wnchl_rows_change_bits(sizes, mw):
         a, b = then.get("wnchl_products", "2-row"), now.get("wnchl_products")
         if a != b:
             diffs.append(f"the WNcHL products {a} -> {b}")

@@ -675,6 +675,10 @@ def resume(
                     f"cannot change {k!r} when resuming (it would change the results)"
                 )
             values[k] = v
+        if values.get("model") == "wnchl" and values.get("w0", "zeros") != "zeros":
+            # Recorded before wnchl refused it: the value never had an effect.
+            print(f"note: w0 = {values['w0']!r} ignored (wnchl has no weights)", file=sys.stderr)
+            values["w0"] = "zeros"
         if values.get("backend") != "ray" and "address" not in (overrides or {}):
             values["address"] = None  # a Ray run resumed here with another backend
         gens = values.get("gens")
@@ -699,7 +703,9 @@ def resume(
             provenance.first_arithmetic(run.path),
             provenance.arithmetic(),
             setup.cfg.model,
-            setup.cfg.mw,
+            mw=setup.cfg.mw,
+            sizes=tuple(setup.pkw["sizes"]),
+            fixed=setup.cfg.arithmetic == "fixed",
         )
         if changed:
             print(changed, file=sys.stderr)

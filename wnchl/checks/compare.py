@@ -39,9 +39,9 @@ Host checks (:mod:`wnchl.checks.verify`) and emulator replays
   deviation diverges too, see :mod:`wnchl.checks.verify`). Chaotic episodes are judged
   together: C's and Python's fitness over the N episodes must be equivalent by TOST
   (``tost`` of :mod:`wnchl.experiments.stats`, α = ``CLOSED_LOOP_ALPHA``) within
-  ``CLOSED_LOOP_EQUIV_STD`` pooled standard deviations of the fitness. An equivalence test
-  needs episodes: with fewer than ``CLOSED_LOOP_MIN_EPISODES`` the verdict is
-  "inconclusive" (reported, and the report says how many episodes to run).
+  ``CLOSED_LOOP_EQUIV_STD`` standard deviations of both samples' fitness taken together.
+  An equivalence test needs episodes: with fewer than ``CLOSED_LOOP_MIN_EPISODES`` the
+  verdict is "inconclusive" (reported, and the report says how many episodes to run).
   ``OBS_MATCH_ABS``: an observation of the C closed loop "matches" Python's when every
   value is within it.
 """

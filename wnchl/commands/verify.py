@@ -3,7 +3,7 @@
 Lockstep: the Python controller drives the task and every observation is also fed to
 the C controller; reports max |Δaction|. Closed loop: the C controller alone drives
 the task; reports its fitness beside Python's. Tolerances: float64 lockstep <= 1e-9
-and fitness equal to 1e-6 relative; float32 lockstep <= 1e-4 (fitness reported).
+and fitness equal to 1e-6 relative; float32 lockstep <= 1e-4 and fitness to 1e-4.
 Exit code 1 when a tolerance fails.
 
 ``--dtype`` defaults to float32, the export's own default: what ships is what is

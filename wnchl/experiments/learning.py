@@ -595,7 +595,8 @@ def write_report(
         *lines,
         "",
         "Per run (test = mean ± std over the held-out episodes; best mark = the highest "
-        "test mean so far, the solution `wnchl zoo add` takes):",
+        "test mean within this stage's budget; `wnchl zoo add` takes the run's best over "
+        "all its marks):",
         "",
         *per_run_lines(groups, marks),
         "",
