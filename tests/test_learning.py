@@ -203,6 +203,38 @@ def test_a_stage_run_in_pieces_keeps_one_report_of_all_its_runs(tmp_path: Path) 
     assert specs == []
 
 
+def test_a_stage_scores_each_best_tested_solution_on_fresh_episodes(tmp_path: Path) -> None:
+    import wnchl
+    from wnchl.evaluate import evaluate_policy
+    from wnchl.experiments.marks import BEST_FRESH, fresh_seeds
+
+    out = tmp_path / "study"
+    args = [*ARGS, "--stage", "screen", "--arms", "es1", "--runs", "1", "--out", str(out)]
+    assert main([*args, "--until", "8"]) == 0  # paused below its budget: not scored yet
+    run = out / "runs/ant-medium/nchl/es1/seed0"
+    assert not (run / BEST_FRESH).exists()
+    assert main(args) == 0
+    rec = json.loads((run / BEST_FRESH).read_text())
+    best = wnchl.load_policy(run / "best_tested.policy")
+    assert rec["mark"] == best.meta["mark"] and rec["episodes"] == 2
+    # the same policy over the fresh seeds, scored here by hand
+    seeds = fresh_seeds(2)
+    assert set(seeds).isdisjoint(heldout_seeds(2))
+    task = wnchl.make_task("ant-medium")
+    want = evaluate_policy(best, task, seeds, max_steps=20)
+    assert rec["scores"] == [float(v) for v in want]
+    md = (out / "screen.md").read_text()
+    per_run = md.split("Per run")[1].split("Arms")[0]
+    assert f"| {rec['mean']:.0f} ± {rec['std']:.0f} @ {rec['mark']} |" in per_run
+    # a cache of another mark is scored again; --report-only reads, never scores
+    (run / BEST_FRESH).write_text(json.dumps({**rec, "mark": rec["mark"] + 1}))
+    assert main([*args, "--report-only"]) == 0
+    per_run = (out / "screen.md").read_text().split("Per run")[1].split("Arms")[0]
+    assert f"@ {rec['mark']} | - |" in per_run  # best mark shown, its fresh score not
+    assert main(args) == 0
+    assert json.loads((run / BEST_FRESH).read_text()) == rec
+
+
 def test_a_killed_stage_resumes_exactly(tmp_path: Path) -> None:
     cmd = [sys.executable, "-m", "wnchl.cli", *ARGS, "--stage", "screen", "--arms", "pgpe,es1"]
     full = tmp_path / "full"

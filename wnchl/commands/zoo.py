@@ -147,19 +147,9 @@ def _index(
 def _fresh_score(source: Path, episodes: int, workers: int) -> tuple[float, float, int]:
     """Mean, std and count over ``episodes`` episodes no study mark has scored (Ant:
     :func:`~wnchl.experiments.marks.fresh_seeds`; VSR: the validation terrains)."""
-    import wnchl
-    from wnchl.evaluate import evaluate_policy
-    from wnchl.experiments.marks import HeldOut, fresh_seeds, heldout_task
+    from wnchl.experiments.marks import fresh_score
 
-    policy = wnchl.load_policy(source)
-    if policy.task is None:
-        raise WnchlError(f"{source}: the policy names no task to score it on")
-    kwargs = dict(policy.meta.get("task_kwargs") or {})
-    # VSR: the study's held-out validation terrains; Ant: seeds no mark has scored.
-    task, seeds = heldout_task(policy.task, kwargs, HeldOut(episodes))
-    if not policy.task.startswith("vsr"):
-        seeds = fresh_seeds(episodes)
-    s = evaluate_policy(policy, task, seeds, workers=min(workers, episodes))
+    s = fresh_score(source, episodes, workers)
     return float(s.mean()), float(s.std()), episodes
 
 

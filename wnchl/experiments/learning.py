@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 
 from wnchl.errors import WnchlError
-from wnchl.experiments.marks import HeldOut, advance, read_scores
+from wnchl.experiments.marks import HeldOut, advance, best_fresh, read_scores
 from wnchl.progress import Progress
 from wnchl.rundir import LOG, parse_log
 
@@ -443,9 +443,44 @@ def _at(records: list[dict[str, Any]], mark: int) -> dict[str, Any] | None:
     return next((r for r in records if r["mark"] == mark), None)
 
 
-def summarise(groups: dict[str, dict[str, Any]], marks: Sequence[int]) -> list[dict[str, Any]]:
+def fresh_scores(
+    specs: Sequence[RunSpec], out: Path, budget: StudyBudget
+) -> dict[tuple[str, int], Any]:
+    """Per (group key, seed): the cached fresh-episode score of the run's best-tested
+    solution (:func:`~wnchl.experiments.marks.best_fresh`), when its mark is within the
+    spec's budget (a screen run that confirm took further may have a later best)."""
+    got = {}
+    for s in specs:
+        rec = best_fresh(s.run_dir(out), budget.test)
+        if rec is not None and rec["mark"] <= s.max_evals:
+            got[(f"{s.task} {s.net} {s.arm.name}", s.seed)] = rec
+    return got
+
+
+def score_fresh(specs: Sequence[RunSpec], out: Path, budget: StudyBudget, ex: Execution) -> None:
+    """Score the best-tested solution of every run at its budget on fresh episodes (once:
+    cached in the run directory)."""
+    for s in specs:
+        run_dir = s.run_dir(out)
+        if s.max_evals not in read_scores(run_dir):
+            continue
+        known = best_fresh(run_dir, budget.test)
+        rec = known or best_fresh(run_dir, budget.test, workers=ex.workers, compute=True)
+        if rec is not None and known is None:
+            ex.say(
+                f"{s.task} {s.net} {s.arm.name} seed{s.seed}: best-tested (mark {rec['mark']}) "
+                f"on {rec['episodes']} fresh episodes {rec['mean']:.1f} ± {rec['std']:.1f}"
+            )
+
+
+def summarise(
+    groups: dict[str, dict[str, Any]],
+    marks: Sequence[int],
+    fresh: dict[tuple[str, int], Any] | None = None,
+) -> list[dict[str, Any]]:
+    fresh = fresh or {}
     rows = []
-    for g in groups.values():
+    for key, g in groups.items():
         row: dict[str, Any] = dict(task=g["task"], model=g["model"], arm=g["arm"])
         row["seeds"] = sum(1 for recs in g["seeds"].values() if recs)  # with a test record
         for m in marks:
@@ -457,17 +492,25 @@ def summarise(groups: dict[str, dict[str, Any]], marks: Sequence[int]) -> list[d
         row["evaluations"] = max((r["evaluations"] for r in finals), default=0)
         row["wall_time"] = float(np.mean([r["wall_time"] for r in finals])) if finals else math.nan
         row["solution"] = finals[0]["solution"] if finals else "-"
+        vals = [fresh[(key, seed)]["mean"] for seed in g["seeds"] if (key, seed) in fresh]
+        row["best_fresh"] = (float(np.mean(vals)), float(np.std(vals)), len(vals)) if vals else None
         rows.append(row)
     return rows
 
 
-def per_run_lines(groups: dict[str, dict[str, Any]], marks: Sequence[int]) -> list[str]:
+def per_run_lines(
+    groups: dict[str, dict[str, Any]],
+    marks: Sequence[int],
+    fresh: dict[tuple[str, int], Any] | None = None,
+) -> list[str]:
     """A markdown table with one row per run: its own test score (mean ± std over the
-    held-out episodes) at each mark, its best mark so far, evaluations and wall time."""
+    held-out episodes) at each mark, its best mark so far, that solution on fresh
+    episodes, evaluations and wall time."""
+    fresh = fresh or {}
     head = ["task", "net", "arm", "seed", *[f"test @ {m}" for m in marks]]
-    head += ["best mark", "evaluations", "train wall time"]
+    head += ["best mark", "best, fresh episodes", "evaluations", "train wall time"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * 4 + "---:|" * (len(head) - 4)]
-    for g in groups.values():
+    for key, g in groups.items():
         for seed in sorted(g["seeds"]):
             recs = g["seeds"][seed]
             if not recs:
@@ -478,6 +521,8 @@ def per_run_lines(groups: dict[str, dict[str, Any]], marks: Sequence[int]) -> li
                 cells.append("-" if r is None else f"{r['mean']:.0f} ± {r['std']:.0f}")
             best = max(recs, key=lambda r: r["mean"])
             cells.append(f"{best['mean']:.0f} ± {best['std']:.0f} @ {best['mark']}")
+            f = fresh.get((key, seed))
+            cells.append("-" if f is None else f"{f['mean']:.0f} ± {f['std']:.0f} @ {f['mark']}")
             last = recs[-1]
             cells += [str(last["evaluations"]), f"{last['wall_time'] / 60:.0f} min"]
             lines.append("| " + " | ".join(cells) + " |")
@@ -572,13 +617,15 @@ def write_report(
     specs = sorted(merged.values(), key=_report_order)
     groups = collect(specs, out)
     marks = budget.report_marks
-    rows = summarise(groups, marks)
+    fresh = fresh_scores(specs, out, budget)
+    rows = summarise(groups, marks, fresh)
     head = ["task", "net", "arm", "solution", "seeds", *[f"test @ {m}" for m in marks]]
-    head += ["evaluations", "train wall time"]
+    head += ["best-tested, fresh", "evaluations", "train wall time"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * 5 + "---:|" * (len(head) - 5)]
     for r in rows:
         cells = [r["task"], r["model"], f"`{r['arm']}`", r["solution"], str(r["seeds"])]
         cells += [_cell(r[f"test@{m}"]) for m in marks]
+        cells.append(_cell(r["best_fresh"]))
         wall = r["wall_time"]
         cells += [str(r["evaluations"]), "-" if math.isnan(wall) else f"{wall / 60:.0f} min"]
         lines.append("| " + " | ".join(cells) + " |")
@@ -596,9 +643,12 @@ def write_report(
         "",
         "Per run (test = mean ± std over the held-out episodes; best mark = the highest "
         "test mean within this stage's budget; `wnchl zoo add` takes the run's best over "
-        "all its marks):",
+        "all its marks). Best-tested, fresh: the run's best-tested solution (picked on the "
+        "held-out episodes, so their score for it is optimistic) scored on as many "
+        "episodes no mark has seen (VSR: the validation terrains again; they are "
+        "deterministic), once the run is at its budget:",
         "",
-        *per_run_lines(groups, marks),
+        *per_run_lines(groups, marks, fresh),
         "",
         "Arms (`wnchl train` settings on top of the task's):",
         "",
@@ -678,4 +728,5 @@ def run(
         total, desc=f"learning {stage}", unit="eval", mode=ex.progress, initial=done
     ) as bar:
         run_all(specs, out, budget, ex, bar)
+    score_fresh(specs, out, budget, ex)
     return write_report(stage, specs, out, budget, time.perf_counter() - t0)

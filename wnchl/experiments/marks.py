@@ -47,6 +47,9 @@ SCORES = "test_scores.jsonl"
 # strategy's (ES1's elite) later marks can score lower than an earlier one.
 BEST_TESTED = "best_tested.policy"
 MARKS_DIR = "marks"  # RUN/marks/<mark>.policy: the solution scored at a kept mark
+# The best-tested solution scored again on fresh episodes: the held-out ones picked it,
+# so their score for it is optimistic (a validation score), the fresh one is not.
+BEST_FRESH = "best_tested_fresh.json"
 
 
 @dataclass(frozen=True)
@@ -77,6 +80,62 @@ def heldout_task(name: str, task_kwargs: dict[str, Any], test: HeldOut) -> tuple
             range(test.episodes)
         )
     return make_task(name, **task_kwargs), heldout_seeds(test.episodes)
+
+
+def fresh_score(
+    source: Path, episodes: int, workers: int = 1, max_steps: int | None = None
+) -> np.ndarray:
+    """The scores of policy file ``source`` over ``episodes`` episodes no mark has scored
+    (Ant: :func:`fresh_seeds`; VSR: its deterministic validation terrains, as held out),
+    of at most ``max_steps`` steps (None: the task's own)."""
+    import wnchl
+    from wnchl.evaluate import evaluate_policy
+
+    policy = wnchl.load_policy(source)
+    if policy.task is None:
+        raise WnchlError(f"{source}: the policy names no task to score it on")
+    kwargs = dict(policy.meta.get("task_kwargs") or {})
+    task, seeds = heldout_task(policy.task, kwargs, HeldOut(episodes))
+    if not policy.task.startswith("vsr"):
+        seeds = fresh_seeds(episodes)
+    return evaluate_policy(policy, task, seeds, workers=min(workers, episodes), max_steps=max_steps)
+
+
+def best_fresh(
+    run_dir: Path, test: HeldOut, *, workers: int = 1, compute: bool = False
+) -> dict[str, Any] | None:
+    """The run's best-tested solution on fresh episodes, as many and as long as ``test``'s:
+    from ``RUN/best_tested_fresh.json`` when it is of that solution's mark and that test,
+    else scored now and cached (``compute``) or None."""
+    run_dir = Path(run_dir)
+    source = run_dir / BEST_TESTED
+    if not source.exists():
+        return None
+    from wnchl.policyfile import read_policy_file
+
+    mark = read_policy_file(source)[0].get("meta", {}).get("mark")
+    cache = run_dir / BEST_FRESH
+    if cache.exists():
+        try:
+            rec = json.loads(cache.read_text())
+        except ValueError:
+            rec = None  # damaged: scored again
+        key = (rec.get("mark"), rec.get("episodes"), rec.get("max_steps"))
+        if isinstance(rec, dict) and key == (mark, test.episodes, test.max_steps):
+            return rec
+    if not compute or not isinstance(mark, int):
+        return None
+    s = fresh_score(source, test.episodes, workers, test.max_steps)
+    rec = {
+        "mark": mark,
+        "episodes": test.episodes,
+        "max_steps": test.max_steps,
+        "scores": [float(v) for v in s],
+        "mean": float(s.mean()),
+        "std": float(s.std()),
+    }
+    atomic_write(cache, (json.dumps(rec) + "\n").encode())
+    return rec
 
 
 def is_new_best(mark: int, scores: dict[int, dict[str, Any]]) -> bool:
