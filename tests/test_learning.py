@@ -175,6 +175,24 @@ def test_stage_progress_counts_evaluations_and_starts_from_what_is_on_disk(
     assert learning.evaluations_done(specs, out) == 32
 
 
+@pytest.mark.slow
+def test_confirm_progress_counts_the_screened_seeds_from_the_start(tmp_path: Path, capsys) -> None:
+    """Confirm continues the screen's seeds 0-1 (16 evaluations each) to 24 and adds seed
+    2: seed 1's 16 count while seed 0 trains, so the bar and its ETA move from the start."""
+    import re
+
+    out = tmp_path / "study"
+    assert main([*ARGS, "--stage", "screen", "--arms", "es1", "--out", str(out)]) == 0
+    capsys.readouterr()
+    cmd = [*ARGS, "--stage", "confirm", "--arms", "es1", "--progress", "lines", "--out", str(out)]
+    assert main(cmd) == 0
+    counts = [
+        int(m) for m in re.findall(r"learning confirm: (\d+)/72 eval", capsys.readouterr().err)
+    ]
+    # 32 on disk; seed 0's 8 more evaluations show as 33..40 (before: no line until seed 1)
+    assert counts and counts == sorted(counts) and 32 < counts[0] <= 40 and counts[-1] == 72
+
+
 def test_a_stage_run_in_pieces_keeps_one_report_of_all_its_runs(tmp_path: Path) -> None:
     out = tmp_path / "study"
     piece = [*ARGS, "--stage", "screen", "--runs", "1", "--out", str(out)]

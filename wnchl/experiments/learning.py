@@ -267,7 +267,10 @@ def run_all(
     its bar."""
     total = len(specs)
     say = progress.write
-    offset = 0  # evaluations of the runs before this one, at their budgets or pause points
+    # Evaluations each run holds (up to its budget or pause point): the bar counts all of
+    # them, so runs that are further on than the one being trained (a confirm stage's
+    # later seeds, screened already) count from the start, not when their turn comes.
+    held = [evaluations_done([s], out, ex.until) for s in specs]
     for i, spec in enumerate(specs, 1):
         label = f"[{i}/{total}] {spec.task} {spec.net} {spec.arm.name} seed{spec.seed}: "
         run_dir = spec.run_dir(out)
@@ -282,9 +285,10 @@ def run_all(
         else:
 
             def seen(
-                rec: dict[str, Any], base: int = offset, cap: int = stop_at(spec, ex.until)
+                rec: dict[str, Any], k: int = i - 1, cap: int = stop_at(spec, ex.until)
             ) -> None:
-                progress.set(base + min(int(rec["evaluations"]), cap))
+                held[k] = max(held[k], min(int(rec["evaluations"]), cap))
+                progress.set(sum(held))
 
             advance(
                 run_dir,
@@ -299,8 +303,8 @@ def run_all(
                 callback=seen,
                 keep=kept_marks(spec.max_evals, budget),
             )
-        offset += stop_at(spec, ex.until)
-        progress.set(offset)
+        held[i - 1] = stop_at(spec, ex.until)
+        progress.set(sum(held))
 
 
 def paused_marks(marks: Sequence[int], until: int | None) -> list[int]:
