@@ -97,9 +97,10 @@ def test_es1_elite_reevaluation_averages_the_elite_fitness() -> None:
     assert np.array_equal(s.elite, pop0[1]) and (s.elite_fitness, s.elite_evals) == (9.0, 1)
     pop1, s = es.ask(s)
     assert pop1.shape == (4, 2) and np.array_equal(pop1[0], pop0[1])  # the elite, again
-    s, _ = es.tell(s, pop1, np.array([3.0, 4.0, 5.0, 1.0]))
+    s, stats = es.tell(s, pop1, np.array([3.0, 4.0, 5.0, 1.0]))
     # The lucky 9 is averaged with the new 3: 6 still beats the offspring's best (5).
     assert np.array_equal(s.elite, pop0[1]) and (s.elite_fitness, s.elite_evals) == (6.0, 2)
+    assert (stats["elite_fitness"], stats["elite_evals"]) == (6.0, 2)  # logged per generation
     pop2, s = es.ask(s)
     s, _ = es.tell(s, pop2, np.array([0.0, 1.0, 5.5, 1.0]))
     # (2 * 6 + 0) / 3 = 4 < 5.5: the elite is replaced and its count restarts.

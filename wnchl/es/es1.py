@@ -125,7 +125,13 @@ class ES1(Strategy):
             elite_fitness=float(f[best]),
             elite_evals=elite_evals if kept else 1,
         )
-        return new, {"sigma": state.sigma, "elite_fitness": float(f[best])}
+        # elite_evals: the episodes behind elite_fitness (1 for a new elite): how settled
+        # the elite is, which its held-out score follows (docs/results.md, confirm).
+        return new, {
+            "sigma": state.sigma,
+            "elite_fitness": float(f[best]),
+            "elite_evals": new.elite_evals,
+        }
 
     def recommended(self, state: ES1State) -> np.ndarray | None:
         return state.elite
