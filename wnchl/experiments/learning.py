@@ -30,7 +30,7 @@ import math
 import re
 import time
 import tomllib
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -305,6 +305,7 @@ def run_all(
             )
         held[i - 1] = stop_at(spec, ex.until)
         progress.set(sum(held))
+        score_fresh([spec], out, budget, ex, say)  # as each run reaches its budget
 
 
 def paused_marks(marks: Sequence[int], until: int | None) -> list[int]:
@@ -461,9 +462,15 @@ def fresh_scores(
     return got
 
 
-def score_fresh(specs: Sequence[RunSpec], out: Path, budget: StudyBudget, ex: Execution) -> None:
+def score_fresh(
+    specs: Sequence[RunSpec],
+    out: Path,
+    budget: StudyBudget,
+    ex: Execution,
+    say: Callable[[str], None] | None = None,
+) -> None:
     """Score the best-tested solution of every run at its budget on fresh episodes (once:
-    cached in the run directory)."""
+    cached in the run directory); ``say`` (default ``ex.say``) reports each new score."""
     for s in specs:
         run_dir = s.run_dir(out)
         if s.max_evals not in read_scores(run_dir):
@@ -471,7 +478,7 @@ def score_fresh(specs: Sequence[RunSpec], out: Path, budget: StudyBudget, ex: Ex
         known = best_fresh(run_dir, budget.test)
         rec = known or best_fresh(run_dir, budget.test, workers=ex.workers, compute=True)
         if rec is not None and known is None:
-            ex.say(
+            (say or ex.say)(
                 f"{s.task} {s.net} {s.arm.name} seed{s.seed}: best-tested (mark {rec['mark']}) "
                 f"on {rec['episodes']} fresh episodes {rec['mean']:.1f} ± {rec['std']:.1f}"
             )
@@ -629,7 +636,11 @@ def write_report(
     for r in rows:
         cells = [r["task"], r["model"], f"`{r['arm']}`", r["solution"], str(r["seeds"])]
         cells += [_cell(r[f"test@{m}"]) for m in marks]
-        cells.append(_cell(r["best_fresh"]))
+        bf = r["best_fresh"]
+        cell = _cell(bf)
+        if bf is not None and 1 < bf[2] < r["seeds"]:  # say when some seeds have none yet
+            cell += f" ({bf[2]} of {r['seeds']} runs)"
+        cells.append(cell)
         wall = r["wall_time"]
         cells += [str(r["evaluations"]), "-" if math.isnan(wall) else f"{wall / 60:.0f} min"]
         lines.append("| " + " | ".join(cells) + " |")
@@ -732,5 +743,4 @@ def run(
         total, desc=f"learning {stage}", unit="eval", mode=ex.progress, initial=done
     ) as bar:
         run_all(specs, out, budget, ex, bar)
-    score_fresh(specs, out, budget, ex)
     return write_report(stage, specs, out, budget, time.perf_counter() - t0)
