@@ -56,7 +56,7 @@ COMPACT_CACHE_MAX_BYTES = 2 << 20
 # From this many filled slots on, the skinny products are taken one row at a time:
 # OpenBLAS runs a 2-row product through gemm's small-m path, 2-4x slower than two 1-row
 # ones (10.4 vs 5.0 µs for (2 x 100) · (100 x 256) on an AVX-512 EPYC; ant-high at M_w =
-# 97: single 53 -> 38 µs, batched P = 8 42 -> 29 µs a controller). Below, the extra calls
+# 97: single 0.78x, batched P = 8 0.71x: tools/controller_step_ab.py). Below, extra calls
 # cost more than they save (the M_w sweep of bench/bench_scaling.py: single compact
 # caches even at 32, 10 % dearer at 12; batches even at 8). The same sums, other rounding
 # (tests/test_models.py bounds both against the naive rebuild); M_w = 2 keeps its bits.
