@@ -251,6 +251,10 @@ def test_a_stage_scores_each_best_tested_solution_on_fresh_episodes(tmp_path: Pa
     assert f"@ {rec['mark']} | - |" in per_run  # best mark shown, its fresh score not
     assert main(args) == 0
     assert json.loads((run / BEST_FRESH).read_text()) == rec
+    for damaged in ("{not json", "[1, 2]"):  # scored again, not a traceback
+        (run / BEST_FRESH).write_text(damaged)
+        assert main(args) == 0
+        assert json.loads((run / BEST_FRESH).read_text()) == rec
 
 
 def test_a_killed_stage_resumes_exactly(tmp_path: Path) -> None:

@@ -120,8 +120,10 @@ def best_fresh(
             rec = json.loads(cache.read_text())
         except ValueError:
             rec = None  # damaged: scored again
-        key = (rec.get("mark"), rec.get("episodes"), rec.get("max_steps"))
-        if isinstance(rec, dict) and key == (mark, test.episodes, test.max_steps):
+        if isinstance(rec, dict) and (
+            (rec.get("mark"), rec.get("episodes"), rec.get("max_steps"))
+            == (mark, test.episodes, test.max_steps)
+        ):
             return rec
     if not compute or not isinstance(mark, int):
         return None
