@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from wnchl import provenance
+from wnchl import heldout, provenance
 from wnchl.checkpoint import Checkpoint, encode, read_checkpoint
 from wnchl.errors import ConfigError, WnchlError
 from wnchl.es import STRATEGIES, make_strategy
@@ -55,6 +55,7 @@ DEFAULT_GENS = 500
 # Keys that only stop a run earlier or later: a resume may change them (to extend a run).
 LIMIT_KEYS = ("gens", "max_evals")
 # Keys that only change how a run is executed, never its results: they may differ on resume.
+# (The held-out tests score the run's solutions without touching its search.)
 EXECUTION_KEYS = (
     "workers",
     "backend",
@@ -64,6 +65,8 @@ EXECUTION_KEYS = (
     "checkpoint_every",
     "tensorboard",
     "wandb",
+    "test_every",
+    "test_episodes",
 )
 
 
@@ -118,6 +121,10 @@ class TrainConfig:
     task_kwargs: dict[str, Any] = field(default_factory=dict)
     tensorboard: bool = False  # also log each generation to RUN/tensorboard (wnchl.trackers)
     wandb: bool = False  # also log each generation to Weights & Biases
+    # Held-out tests every N evaluations (wnchl.heldout): RUN/test_scores.jsonl and
+    # RUN/best_tested.policy; the episodes are as long as training's and not in the budget.
+    test_every: int | None = None
+    test_episodes: int = 20
 
     def trackers(self) -> list[str]:
         return [n for n in ("tensorboard", "wandb") if getattr(self, n)]
@@ -308,6 +315,16 @@ def validate(cfg: TrainConfig) -> None:
         cfg.workers, remote=cfg.backend == "ray" and cfg.address is not None, error=ConfigError
     )
     need(cfg.checkpoint_every >= 1, f"checkpoint_every must be >= 1, got {cfg.checkpoint_every}")
+    if cfg.test_every is not None:
+        need(cfg.test_every >= 1, f"test_every must be >= 1, got {cfg.test_every}")
+        need(
+            cfg.max_evals is not None and cfg.gens is None,
+            "test_every counts evaluations: give the budget as --max-evals, not --gens",
+        )
+    need(
+        1 <= cfg.test_episodes <= MAX_EPISODES,
+        f"test_episodes must be in [1, {MAX_EPISODES}], got {cfg.test_episodes}",
+    )
     need(
         cfg.max_steps is None or cfg.max_steps >= 1, f"max_steps must be >= 1, got {cfg.max_steps}"
     )
@@ -453,9 +470,65 @@ class _Progress:
                 flush=True,
             )
 
+    def note(self, msg: str) -> None:
+        """A line of results between the progress updates (on stdout, below a bar)."""
+        if self.bar is not None:
+            self.bar.write(msg)
+        elif self.mode != "off":
+            print(msg, flush=True)
+
     def close(self) -> None:
         if self.bar is not None:
             self.bar.close()
+
+
+class _Tests:
+    """The held-out tests of a run with ``test_every`` (:mod:`wnchl.heldout`). Before a
+    generation that would pass a mark, the solution of the state reached is scored at
+    that mark: the state a run trained straight to the mark would stop in, so the
+    study's mark-by-mark runs and these get the same scores."""
+
+    def __init__(self, setup: _Setup, run: RunDir, book: dict[str, Any]) -> None:
+        cfg = setup.cfg
+        assert cfg.test_every is not None and cfg.max_evals is not None  # validate()
+        self.setup, self.run = setup, run
+        self.test = heldout.HeldOut(cfg.test_episodes, cfg.max_steps)
+        self.scores = heldout.read_scores(run.path)
+        done = int(book["evaluations"])
+        todo = [m for m in heldout.marks_of(cfg.test_every, cfg.max_evals) if m not in self.scores]
+        self.pending = [m for m in todo if m >= done]
+        if len(todo) > len(self.pending):
+            print(
+                f"note: {len(todo) - len(self.pending)} test mark(s) below {done} evaluations "
+                "were passed before this run was tested; they stay untested",
+                file=sys.stderr,
+            )
+
+    def before(self, evaluations: int, committed: tuple[Any, dict], say: Callable) -> None:
+        """Score every mark below ``evaluations`` (where the next generation would end)."""
+        state, book = committed
+        while self.pending and evaluations > self.pending[0]:
+            mark = self.pending.pop(0)
+            genome, kind = heldout.solution(self.setup.strategy, state, book)
+            if genome is None:
+                continue
+            cfg = self.setup.cfg
+            rec, tested = heldout.score_mark(
+                cfg,
+                genome,
+                kind,
+                mark=mark,
+                generation=int(state.generation),
+                book=book,
+                test=self.test,
+                workers=cfg.workers if cfg.backend != "serial" else 1,
+            )
+            best = heldout.record_mark(self.run.path, self.scores, rec, tested)
+            say(
+                f"test at {mark} evaluations: {rec['mean']:.1f} ± {rec['std']:.1f} over "
+                f"{rec['episodes']} held-out episodes ({kind}"
+                f"{', best so far' if best else ''}, {rec['test_time']:.1f} s)"
+            )
 
 
 def _resolve(cfg: TrainConfig, strategy: Any) -> dict[str, Any]:
@@ -538,13 +611,18 @@ def _setup(cfg: TrainConfig) -> _Setup:
             f"max_evals {cfg.max_evals} is less than one generation ({strategy.popsize} "
             f"genomes x {cfg.episodes} episode(s) = {first} evaluations): nothing would train"
         )
+    if cfg.test_every is not None and cfg.test_every < first:
+        raise ConfigError(
+            f"test_every {cfg.test_every} is less than one generation ({first} evaluations): "
+            "marks closer than that would score the same solution again"
+        )
     return _Setup(cfg, spec, pkw, dim, strategy)
 
 
 def first_generation_cost(cfg: TrainConfig) -> int:
     """Evaluations of a run's first generation (population x episodes): no budget below
     it trains anything (:func:`_setup` refuses one)."""
-    setup = _setup(dataclasses.replace(cfg, max_evals=None))
+    setup = _setup(dataclasses.replace(cfg, max_evals=None, test_every=None))
     return int(setup.strategy.popsize) * cfg.episodes
 
 
@@ -730,6 +808,7 @@ def _loop(
     committed = written = (state, book)
     limit = cfg.gen_limit()
     bar = _Progress(progress, limit, cfg.max_evals, book)
+    tests = _Tests(setup, run, book) if cfg.test_every is not None else None
     # Trackers first: one that cannot start (W&B without a login) must not leave the
     # workers (or a local Ray) running.
     try:
@@ -752,6 +831,8 @@ def _loop(
             pop, state = strategy.ask(state)
             # An evaluation is one episode: a genome scored on K episodes costs K.
             cost = len(pop) * cfg.episodes
+            if tests is not None:
+                tests.before(book["evaluations"] + cost, committed, bar.note)
             if cfg.max_evals is not None and book["evaluations"] + cost > cfg.max_evals:
                 break  # the budget is spent: a generation never exceeds it
             fitness, steps, evals = evaluate_population(

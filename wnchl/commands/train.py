@@ -16,6 +16,7 @@ from typing import Any
 from wnchl.commands.flags import add_task_arg, parse_task_args
 from wnchl.errors import ConfigError
 from wnchl.es import STRATEGIES
+from wnchl.heldout import BEST_TESTED
 from wnchl.parallel import BACKENDS
 from wnchl.rundir import RECOMMENDED
 from wnchl.train import load_config_file, make_config, resume, train
@@ -89,6 +90,13 @@ _FLAGS: list[tuple[str, Any, str]] = [
     ("--address", str, "ray cluster address (default: start a local Ray)"),
     ("--out", str, "run directory (runs/run)"),
     ("--checkpoint-every", int, "write the checkpoint every N generations (1)"),
+    (
+        "--test-every",
+        int,
+        "score the recommended solution on held-out episodes every N evaluations (needs "
+        "--max-evals; not counted in it): RUN/test_scores.jsonl, RUN/best_tested.policy",
+    ),
+    ("--test-episodes", int, "held-out episodes per test (20)"),
 ]
 
 
@@ -227,7 +235,22 @@ def run(args: argparse.Namespace) -> int:
         # one the learning study scores on held-out episodes.
         kind = _solution_kind(recommended)
         print(f"recommended solution ({kind}): {recommended}")
+    tested = result.run_dir / BEST_TESTED
+    if tested.exists():
+        print(_best_tested_line(tested))
     return 0
+
+
+def _best_tested_line(path: Path) -> str:
+    from wnchl.policyfile import read_policy_file
+
+    meta = read_policy_file(path)[0].get("meta", {})
+    return (
+        f"best-tested solution ({meta.get('solution', 'recommended')} at "
+        f"{meta.get('mark')} evaluations, {meta.get('test_mean', float('nan')):.1f} ± "
+        f"{meta.get('test_std', float('nan')):.1f} over {meta.get('test_episodes')} held-out "
+        f"episodes, which picked it): {path}"
+    )
 
 
 def _solution_kind(path: Path) -> str:

@@ -11,16 +11,15 @@ Scores go to ``RUN/test_scores.jsonl`` (one line per mark, rewritten atomically)
 solution of the last mark to ``RUN/recommended.policy`` and, for the marks a study
 keeps (its report marks), to ``RUN/marks/<mark>.policy``, which later analyses (RQ2's
 conversion) score again. A killed run continues from its last checkpoint, and a mark
-already scored is never scored again.
+already scored is never scored again. The test itself and its files are
+:mod:`wnchl.heldout`'s, which ``wnchl train --test-every`` shares: the same run gets the
+same scores either way.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import json
-import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -29,8 +28,21 @@ import numpy as np
 from wnchl.checkpoint import CHECKPOINT, read_checkpoint
 from wnchl.errors import WnchlError
 from wnchl.fileio import atomic_write
+from wnchl.heldout import (  # noqa: F401 - the study's names for them
+    BEST_TESTED,
+    SCORES,
+    HeldOut,
+    fresh_seeds,
+    heldout_seeds,
+    heldout_task,
+    is_new_best,
+    read_scores,
+    record_mark,
+    score_mark,
+    solution,
+    write_scores,
+)
 from wnchl.rundir import RECOMMENDED
-from wnchl.seeding import STREAM_TEST, seed_for
 from wnchl.train import (
     CONFIG_JSON,
     EXECUTION_KEYS,
@@ -42,44 +54,10 @@ from wnchl.train import (
     train,
 )
 
-SCORES = "test_scores.jsonl"
-# The recommended solution of the mark with the best test score so far: a noisy
-# strategy's (ES1's elite) later marks can score lower than an earlier one.
-BEST_TESTED = "best_tested.policy"
 MARKS_DIR = "marks"  # RUN/marks/<mark>.policy: the solution scored at a kept mark
 # The best-tested solution scored again on fresh episodes: the held-out ones picked it,
 # so their score for it is optimistic (a validation score), the fresh one is not.
 BEST_FRESH = "best_tested_fresh.json"
-
-
-@dataclass(frozen=True)
-class HeldOut:
-    """The held-out test of a study: episodes (Ant: seeds of STREAM_TEST; VSR: the
-    validation terrains 0..n-1) and their step limit (None = the task's own)."""
-
-    episodes: int = 20
-    max_steps: int | None = None
-
-
-def heldout_seeds(n: int) -> list[int]:
-    """The seeds of the first ``n`` held-out test episodes (the same for every run)."""
-    return [seed_for(0, STREAM_TEST, k) for k in range(n)]
-
-
-def fresh_seeds(n: int) -> list[int]:
-    """Seeds of ``n`` Ant episodes that no mark has seen: `wnchl zoo add` scores a
-    best-tested solution there, because it was picked on the held-out episodes."""
-    return [seed_for(1, STREAM_TEST, k) for k in range(n)]
-
-
-def heldout_task(name: str, task_kwargs: dict[str, Any], test: HeldOut) -> tuple[Any, list[int]]:
-    from wnchl.tasks.base import make_task
-
-    if name.startswith("vsr"):  # episode seed k -> validation terrain k
-        return make_task(name, **{**task_kwargs, "terrain": "validation"}), list(
-            range(test.episodes)
-        )
-    return make_task(name, **task_kwargs), heldout_seeds(test.episodes)
 
 
 def fresh_score(
@@ -140,29 +118,6 @@ def best_fresh(
     return rec
 
 
-def is_new_best(mark: int, scores: dict[int, dict[str, Any]]) -> bool:
-    """Whether ``mark``'s test mean beats every other mark's. Ties keep the earlier mark
-    (ES1's elite often stands unchanged from mark to mark): its evaluations are the ones
-    it took to find that solution."""
-    mean = scores[mark]["mean"]
-    return all(mean > r["mean"] for m, r in scores.items() if m != mark)
-
-
-def read_scores(run_dir: Path) -> dict[int, dict[str, Any]]:
-    """The run's test records by mark (a torn last line, from a kill, is ignored)."""
-    path = Path(run_dir) / SCORES
-    out: dict[int, dict[str, Any]] = {}
-    if not path.exists():
-        return out
-    for line in path.read_text().splitlines():
-        try:
-            rec = json.loads(line)
-        except json.JSONDecodeError:
-            break
-        out[int(rec["mark"])] = rec
-    return out
-
-
 def mark_policy_path(run_dir: Path, mark: int) -> Path:
     """Where a kept mark's solution lives."""
     return Path(run_dir) / MARKS_DIR / f"{int(mark)}.policy"
@@ -204,20 +159,12 @@ def _keep_saved(run_dir: Path, keep: Sequence[int]) -> None:
                 atomic_write(dest, src.read_bytes())
 
 
-def _write_scores(run_dir: Path, scores: dict[int, dict[str, Any]]) -> None:
-    text = "".join(json.dumps(scores[m]) + "\n" for m in sorted(scores))
-    atomic_write(Path(run_dir) / SCORES, text.encode())
-
-
 def recommended_genome(cfg: TrainConfig, ck: Any) -> tuple[np.ndarray | None, str]:
     """(the strategy's recommended solution in checkpoint ``ck``, what it is)."""
     from wnchl.es import make_strategy
 
     strategy = make_strategy(cfg.es, dim=ck.state.dim, **cfg.strategy_params())
-    x = strategy.recommended(ck.state)
-    if x is None:
-        return ck.book["best_genome"], "best sample"
-    return x, strategy.recommended_kind()
+    return solution(strategy, ck.state, ck.book)
 
 
 def _same_settings(saved: dict[str, Any], wanted: dict[str, Any]) -> bool:
@@ -243,7 +190,6 @@ def advance(
     every mark (evaluations, increasing) and score it at each; returns the records.
     ``callback`` gets each generation's log record (as `wnchl.train.train`'s does); the
     solutions of the marks in ``keep`` are kept in ``RUN/marks/``."""
-    import wnchl
 
     run_dir = Path(run_dir)
     execution = dict(workers=workers, backend=backend, address=address, out=str(run_dir))
@@ -279,46 +225,20 @@ def advance(
         genome, kind = recommended_genome(cfg, ck)
         if genome is None:
             raise WnchlError(f"{run_dir}: no solution to score at {mark} evaluations")
-        spec = cfg.eval_spec()
-        task, seeds = heldout_task(cfg.task, dict(cfg.task_kwargs), test)
-        policy = wnchl.policy_from_genome(genome, **spec.policy_kwargs(task))
-        t0 = time.perf_counter()
-        from wnchl.evaluate import evaluate_policy
-
-        s = evaluate_policy(
-            policy, task, seeds, workers=min(workers, len(seeds)), max_steps=test.max_steps
+        rec, tested = score_mark(
+            cfg,
+            genome,
+            kind,
+            mark=int(mark),
+            generation=int(ck.state.generation),
+            book=ck.book,
+            test=test,
+            workers=workers,
         )
-        rec = {
-            "mark": int(mark),
-            "evaluations": int(ck.book["evaluations"]),
-            "generation": int(ck.state.generation),
-            "env_steps": int(ck.book["env_steps"]),
-            "wall_time": float(ck.book["wall_time"]),
-            "solution": kind,
-            "episodes": len(seeds),
-            "scores": [float(v) for v in s],
-            "mean": float(s.mean()),
-            "std": float(s.std()),
-            "test_time": time.perf_counter() - t0,
-        }
-        scores[int(mark)] = rec
-        meta = {
-            "es": cfg.es,
-            "solution": kind,
-            "evaluations": rec["evaluations"],
-            "train_seed": cfg.seed,
-            "test_mean": rec["mean"],
-            "test_std": rec["std"],
-            "test_episodes": len(seeds),
-            "task_kwargs": dict(cfg.task_kwargs),
-        }
-        tested = dataclasses.replace(policy, meta={**meta, "mark": int(mark)})
         tested.save(run_dir / RECOMMENDED)
-        if is_new_best(int(mark), scores):
-            tested.save(run_dir / BEST_TESTED)
         if int(mark) in keep:
             tested.save(mark_policy_path(run_dir, mark))
-        _write_scores(run_dir, scores)
+        record_mark(run_dir, scores, rec, tested)
         say(
             f"{label}{rec['evaluations']}/{marks[-1]} evaluations (gen {rec['generation']}, "
             f"{rec['wall_time']:.0f} s{_eta(rec, marks[-1])}): "

@@ -1,0 +1,146 @@
+"""`wnchl train --test-every`: held-out tests while a run trains, the same numbers as the
+learning study's mark-by-mark runs, exact across Ctrl-C and resume, clear config errors."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_es_toytask import register_toy
+
+import wnchl
+import wnchl.heldout as heldout
+from wnchl.cli import main
+from wnchl.errors import ConfigError
+from wnchl.experiments.marks import advance
+from wnchl.heldout import BEST_TESTED, HeldOut, marks_of, read_scores
+from wnchl.train import make_config, resume, train
+
+register_toy()
+TIMING = ("wall_time", "test_time")
+
+
+def _values(**kw) -> dict:
+    base = dict(
+        task="toy-target",
+        model="nchl",
+        es="es1",
+        pop=6,
+        elite_reeval=True,
+        max_steps=12,
+        plugins=["test_es_toytask"],
+    )
+    return {**base, **kw}
+
+
+def _tested(out: Path, **kw) -> object:
+    return make_config(_values(out=str(out), max_evals=40, test_every=12, test_episodes=3, **kw))
+
+
+def _records(run: Path) -> dict[int, dict]:
+    return {m: {k: v for k, v in r.items() if k not in TIMING} for m, r in read_scores(run).items()}
+
+
+def test_marks_are_the_multiples_and_the_budget() -> None:
+    assert marks_of(12, 40) == [12, 24, 36, 40]
+    assert marks_of(10, 30) == [10, 20, 30]
+    assert marks_of(1000, 8) == [8]
+
+
+@pytest.mark.parametrize("es", ["es1", "es2"])
+def test_tests_while_training_equal_the_studys_mark_by_mark_run(tmp_path: Path, es: str) -> None:
+    kw = {} if es == "es1" else dict(es="es2", elite_reeval=None)
+    res = train(_tested(tmp_path / "loop", **kw), progress="off")
+    assert not res.interrupted
+    # The study trains to each mark in its own call, then scores the checkpoint's solution.
+    advance(
+        tmp_path / "study",
+        _values(**kw),
+        [12, 24, 36, 40],
+        test=HeldOut(3, 12),
+        say=lambda s: None,
+    )
+    loop, study = _records(tmp_path / "loop"), _records(tmp_path / "study")
+    assert sorted(loop) == [12, 24, 36, 40] and loop == study
+    assert {r["solution"] for r in loop.values()} == {"elite" if es == "es1" else "mean"}
+    assert all(r["evaluations"] <= m for m, r in loop.items())
+    a = wnchl.load_policy(tmp_path / "loop" / BEST_TESTED)
+    b = wnchl.load_policy(tmp_path / "study" / BEST_TESTED)
+    assert np.array_equal(a.rules, b.rules) and a.meta == b.meta
+    best = max(loop, key=lambda m: (loop[m]["mean"], -m))
+    assert a.meta["mark"] == best and a.meta["test_mean"] == loop[best]["mean"]
+
+
+def test_a_run_stopped_in_training_or_in_a_test_resumes_to_the_same_scores(
+    tmp_path: Path, monkeypatch
+) -> None:
+    train(_tested(tmp_path / "full"), progress="off")
+
+    def stop(rec: dict) -> None:
+        if rec["gen"] == 3:
+            raise KeyboardInterrupt
+
+    part = train(_tested(tmp_path / "part"), progress="off", callback=stop)
+    assert part.interrupted and sorted(read_scores(tmp_path / "part")) == [12]
+    # Stopped again, this time inside the test of the next mark.
+    real = heldout.score_mark
+    calls = []
+
+    def stop_in_test(*args, **kwargs):
+        calls.append(kwargs["mark"])
+        if len(calls) == 1:
+            raise KeyboardInterrupt
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(heldout, "score_mark", stop_in_test)
+    assert resume(tmp_path / "part", progress="off").interrupted
+    assert sorted(read_scores(tmp_path / "part")) == [12]
+    assert not resume(tmp_path / "part", progress="off").interrupted
+    assert calls == [24, 24, 36, 40]
+    assert _records(tmp_path / "part") == _records(tmp_path / "full")
+
+
+def test_tests_added_on_resume_score_the_marks_still_ahead(tmp_path: Path, capsys) -> None:
+    run = tmp_path / "run"
+    train(make_config(_values(out=str(run), max_evals=20)), progress="off")
+    assert not (run / heldout.SCORES).exists()
+    resume(run, overrides=dict(max_evals=40, test_every=12, test_episodes=3), progress="lines")
+    assert sorted(read_scores(run)) == [24, 36, 40]
+    captured = capsys.readouterr()
+    assert "1 test mark(s) below 18 evaluations" in captured.err
+    assert captured.out.count("held-out episodes (elite") == 3
+
+
+@pytest.mark.parametrize(
+    "extra,message",
+    [
+        (dict(max_evals=None), "test_every counts evaluations"),
+        (dict(gens=5), "test_every counts evaluations"),
+        (dict(test_every=0), "test_every must be >= 1"),
+        (dict(test_every=5), r"test_every 5 is less than one generation \(6 evaluations\)"),
+        (dict(test_episodes=0), "test_episodes must be in"),
+    ],
+)
+def test_bad_test_settings_are_refused_before_the_run_starts(
+    tmp_path: Path, extra: dict, message: str
+) -> None:
+    cfg = _values(out=str(tmp_path / "run"), max_evals=40, test_every=12)
+    with pytest.raises(ConfigError, match=message):
+        train(make_config({**cfg, **extra}), progress="off")
+    assert not (tmp_path / "run").exists()
+
+
+def test_the_command_names_the_best_tested_solution(tmp_path: Path, capsys) -> None:
+    run = tmp_path / "run"
+    args = ["train", "--task", "toy-target", "--plugin", "test_es_toytask", "--pop", "6"]
+    args += ["--max-evals", "24", "--max-steps", "12", "--test-every", "12"]
+    args += ["--test-episodes", "3", "--out", str(run), "--progress", "off"]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    meta = wnchl.load_policy(run / BEST_TESTED).meta
+    assert f"best-tested solution (elite at {meta['mark']} evaluations" in out
+    assert f"over 3 held-out episodes, which picked it): {run / BEST_TESTED}" in out
+    assert main([*args[:-4], "--out", str(tmp_path / "b"), "--gens", "3"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "give the budget as --max-evals, not --gens" in err
