@@ -108,6 +108,26 @@ def test_es1_elite_reevaluation_averages_the_elite_fitness() -> None:
     assert np.array_equal(s.mean, pop2[2])
 
 
+def test_es1_can_recommend_its_mean_and_searches_alike_either_way() -> None:
+    elite = ES1(popsize=6, sigma=0.3, parents=2)
+    mean = ES1(popsize=6, sigma=0.3, parents=2, recommend="mean")
+    assert (elite.recommended_kind(), mean.recommended_kind()) == ("elite", "mean")
+    a, b = elite.init(1, 3), mean.init(1, 3)
+    assert mean.recommended(b) is None  # nothing told yet
+    rng = np.random.default_rng(0)
+    for _ in range(4):
+        pa, a = elite.ask(a)
+        pb, b = mean.ask(b)
+        assert np.array_equal(pa, pb)
+        f = rng.standard_normal(len(pa))
+        a, _ = elite.tell(a, pa, f)
+        b, _ = mean.tell(b, pb, f)
+    assert np.array_equal(elite.recommended(a), a.elite)
+    assert np.array_equal(mean.recommended(b), b.mean) and not np.array_equal(b.mean, b.elite)
+    with pytest.raises(ConfigError, match="recommend must be one of elite, mean, got 'best'"):
+        ES1(recommend="best")
+
+
 def test_ask_is_a_function_of_seed_and_generation() -> None:
     for es in (ES1(popsize=6), ES2(popsize=6), CMAES(popsize=6), RandomSearch(popsize=6)):
         a, _ = es.ask(es.init(5, 4))

@@ -23,7 +23,7 @@ def test_every_shipped_recipe_is_a_valid_config_with_a_description() -> None:
     # It is the learning study's arm whose run it reproduces, setting for setting.
     from wnchl.experiments.learning import ARMS
 
-    assert {k: fast[k] for k in ARMS["es1-reeval"]} == ARMS["es1-reeval"]
+    assert {k: fast[k] for k in ARMS["es1-reeval-mean"]} == ARMS["es1-reeval-mean"]
 
 
 def test_recipe_list_and_unknown_recipe(capsys) -> None:

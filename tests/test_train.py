@@ -188,6 +188,16 @@ def test_new_strategies_take_their_flags_and_record_resolved_defaults(tmp_path: 
                  "--out", str(run)]) == 0  # fmt: skip
     assert json.loads((run / "config.json").read_text())["elite_reeval"] is True
     assert [r["evaluations"] for r in read_log(run)] == [4, 8]  # the elite is evaluated again
+    run = tmp_path / "es1-mean"
+    assert main(["train", *flags, "--pop", "4", "--gens", "2", "--recommend", "mean",
+                 "--out", str(run)]) == 0  # fmt: skip
+    ck = read_checkpoint(run)
+    got = wnchl.load_policy(run / "recommended.policy")
+    assert got.meta["solution"] == "mean" and np.array_equal(got.genome(), ck.state.mean)
+    # Its search is the elite's: the same log as the default run's, bit for bit.
+    assert main(["train", *flags, "--pop", "4", "--gens", "2", "--out", str(tmp_path / "e")]) == 0
+    assert _strip(read_log(run)) == _strip(read_log(tmp_path / "e"))
+    assert json.loads((tmp_path / "e" / "config.json").read_text())["recommend"] == "elite"
     with pytest.raises(ConfigError, match="strategy es2 does not take max_speed"):
         train(_cfg(tmp_path / "bad", es="es2", max_speed=0.1), progress="off")
 
@@ -464,6 +474,10 @@ def test_a_hand_edited_config_toml_is_noted_on_resume_and_the_checkpoint_wins(
     resume(run, overrides={"gens": 4}, progress="off")
     assert "config.toml is not valid TOML" in capsys.readouterr().err
     resume(run, overrides={"gens": 5}, progress="off")  # an untouched file: nothing said
+    assert capsys.readouterr().err == ""
+    # A run that began before a key existed lacks it: not an edit.
+    toml.write_text(toml.read_text().replace('recommend = "elite"\n', ""))
+    resume(run, overrides={"gens": 5}, progress="off")
     assert capsys.readouterr().err == ""
     train(_cfg(tmp_path / "full", gens=5), progress="off")
     assert _strip(read_log(run)) == _strip(read_log(tmp_path / "full"))

@@ -115,6 +115,9 @@ def check_strategy_params(params: dict[str, object]) -> None:
         if key == "elite_reeval":
             if not isinstance(value, bool):
                 raise ConfigError(f"elite_reeval must be true or false, got {value!r}")
+        elif key == "recommend":
+            if not isinstance(value, str):
+                raise ConfigError(f"recommend must be elite or mean, got {value!r}")
         elif key in ("popsize", "parents"):
             if key == "popsize":
                 integer("pop", value, hi=MAX_POP, why="the paper's largest: 500", error=ConfigError)

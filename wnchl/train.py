@@ -95,6 +95,7 @@ class TrainConfig:
     init_range: float | None = None
     init_std: float | None = None
     elite_reeval: bool | None = None
+    recommend: str | None = None  # es1: "elite" (default) or "mean" (wnchl.es.es1)
     init_policy: str | None = None  # warm start: the search starts at this policy's genome
     max_speed: float | None = None
     momentum: float | None = None
@@ -174,6 +175,7 @@ STRATEGY_KEYS = (
     "init_range",
     "init_std",
     "elite_reeval",
+    "recommend",
     "max_speed",
     "momentum",
     "sigma_lr",
@@ -542,6 +544,11 @@ def _resolve(cfg: TrainConfig, strategy: Any) -> dict[str, Any]:
     return d
 
 
+# Keys a later version added, with the value a run that began before them has (its
+# config file lacks them): a resume does not call the file edited for their absence.
+_ADDED_LATER: dict[str, Any] = {"recommend": "elite"}
+
+
 def _edited_config(run_dir: Path, resolved: dict[str, Any]) -> str | None:
     """A one-line note when the run's config.toml no longer says what the checkpoint
     does (edited by hand): the resume follows the checkpoint and rewrites the file."""
@@ -554,7 +561,7 @@ def _edited_config(run_dir: Path, resolved: dict[str, Any]) -> str | None:
         return f"note: {path} is not valid TOML; the resume follows the checkpoint and rewrites it"
     ignore = set(EXECUTION_KEYS) | set(LIMIT_KEYS)
     keys = sorted(k for k in set(saved) | set(resolved) if k not in ignore)
-    diff = [k for k in keys if saved.get(k) != resolved.get(k)]
+    diff = [k for k in keys if saved.get(k, _ADDED_LATER.get(k)) != resolved.get(k)]
     if not diff:
         return None
     shown = ", ".join(f"{k} = {saved.get(k)!r} there, {resolved.get(k)!r} here" for k in diff[:3])

@@ -34,6 +34,11 @@ STUDY+=(--progress lines)
 # 3. The screen's other arms, 2 seeds each at 10k (~12 x 1.5 h).
 "${STUDY[@]}" --stage screen
 
+# 3b. ES1 recommending its mean of the n best instead of its elite (the same search): at
+#    25k the three es1-reeval runs' means scored 982 held-out against their elites' 825
+#    (tools/es1_mean_vs_elite.py). The goal's best candidate, to 25k x 3 seeds.
+"${STUDY[@]}" --stage confirm --arms es1-reeval-mean
+
 # 4. Confirm: the screen's two best arms to 25k x 3 seeds (es1-reeval seed 0 is at 14.3k).
 "${STUDY[@]}" --stage confirm
 

@@ -16,6 +16,7 @@ from typing import Any
 from wnchl.commands.flags import add_task_arg, parse_task_args
 from wnchl.errors import ConfigError
 from wnchl.es import STRATEGIES
+from wnchl.es.es1 import RECOMMEND
 from wnchl.heldout import BEST_TESTED
 from wnchl.parallel import BACKENDS
 from wnchl.rundir import RECOMMENDED
@@ -54,6 +55,12 @@ _FLAGS: list[tuple[str, Any, str]] = [
     ("--lr-min", float, "es2: lr decays while above this (0.001)"),
     ("--sigma-min", float, "es2 / openai-es: σ decays while above this (0.01 / 0)"),
     ("--parents", int, "es1: how many of the best are averaged (pop // 4)"),
+    (
+        "--recommend",
+        str,
+        "es1: the solution the run recommends and tests: elite (the paper's) or mean "
+        "(the mean of the n best; the steadier walker on the Ant)",
+    ),
     ("--init-range", float, "es1/random: generation 0 is U(-r, r) (1.0); cmaes start mean"),
     (
         "--init-std",
@@ -107,6 +114,7 @@ _CHOICES: dict[str, tuple[str, ...]] = {
     "--backend": BACKENDS,
     "--input-activation": INPUT_ACTIVATIONS,
     "--w0": W0_INITS,
+    "--recommend": RECOMMEND,
     "--arithmetic": ARITHMETICS,
     "--activation-dtype": ACTIVATION_DTYPES,
 }

@@ -16,7 +16,11 @@ from wnchl.limits import check_strategy_params, integer
 
 # name -> (class, fixed keyword arguments, hyper-parameters a user may set)
 _REGISTRY: dict[str, tuple[type, dict[str, Any], set[str]]] = {
-    "es1": (ES1, {}, {"popsize", "sigma", "parents", "init_range", "elite_reeval"}),
+    "es1": (
+        ES1,
+        {},
+        {"popsize", "sigma", "parents", "init_range", "elite_reeval", "recommend"},
+    ),
     "es2": (
         ES2,
         {},

@@ -15,6 +15,12 @@ genomes ``x0 + σ·N(0, I)`` (the ``U(-1, 1)`` draw is skipped).
 (``ask`` then returns ``m`` genomes, the elite first) and keeps the mean of all its
 evaluations as its fitness: one lucky episode no longer holds the elite in place
 for the rest of the run, at the cost of one evaluation per generation.
+
+``recommend="mean"`` (not the paper's) makes ``g_mean``, the centre the next generation
+is drawn around, the run's recommended solution instead of the elite. It changes
+nothing in the search. On the Ant it is the steadier walker: an elite is the genome
+whose one episode (or few) scored best, which favours a lucky one, while the mean of the
+``n`` best averages that luck away (docs/results.md, "ES1's mean").
 """
 
 from __future__ import annotations
@@ -26,6 +32,8 @@ import numpy as np
 from wnchl.errors import ConfigError
 from wnchl.es.base import Strategy, StrategyState, popsize_at_least, positive
 from wnchl.seeding import STREAM_INIT, STREAM_NOISE, rng_for
+
+RECOMMEND = ("elite", "mean")  # ES1's recommended solution (wnchl train --recommend)
 
 
 @dataclass(frozen=True)
@@ -46,6 +54,8 @@ class ES1(Strategy):
         parents: n, how many of the best are averaged; default ``popsize // 4``.
         init_range: generation 0 is ``U(-init_range, init_range)``.
         elite_reeval: evaluate the elite again each generation (see the module doc).
+        recommend: the solution :meth:`recommended` returns, ``"elite"`` (the paper's)
+            or ``"mean"`` (``g_mean``; see the module doc).
     """
 
     START_FIELD = "mean"
@@ -59,6 +69,7 @@ class ES1(Strategy):
         parents: int | None = None,
         init_range: float = 1.0,
         elite_reeval: bool = False,
+        recommend: str = "elite",
     ) -> None:
         self.popsize = popsize_at_least("pop", popsize, 2)
         self.sigma = positive("sigma", sigma)
@@ -67,6 +78,9 @@ class ES1(Strategy):
             raise ConfigError(f"parents must be in [1, pop = {self.popsize}], got {parents}")
         self.init_range = positive("init_range", init_range)
         self.elite_reeval = bool(elite_reeval)
+        if recommend not in RECOMMEND:
+            raise ConfigError(f"recommend must be one of {', '.join(RECOMMEND)}, got {recommend!r}")
+        self.recommend = recommend
 
     def init(self, seed: int, dim: int) -> ES1State:
         return ES1State(
@@ -134,7 +148,9 @@ class ES1(Strategy):
         }
 
     def recommended(self, state: ES1State) -> np.ndarray | None:
+        if self.recommend == "mean":
+            return None if state.elite is None else state.mean  # None: nothing told yet
         return state.elite
 
     def recommended_kind(self) -> str:
-        return "elite"
+        return self.recommend

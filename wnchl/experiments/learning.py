@@ -49,6 +49,10 @@ STAGES = ("screen", "confirm", "transfer")
 ARMS: dict[str, dict[str, Any]] = {
     "es1": dict(es="es1", pop=40, sigma=0.35),
     "es1-reeval": dict(es="es1", pop=40, sigma=0.35, elite_reeval=True),
+    # The same search; the run recommends (and the marks score) ES1's mean of the n best
+    # instead of its elite (docs/results.md, "ES1's mean"). Not screened: its search is
+    # es1-reeval's, so it goes straight to confirm.
+    "es1-reeval-mean": dict(es="es1", pop=40, sigma=0.35, elite_reeval=True, recommend="mean"),
     "es2-500": dict(es="es2", pop=500),
     "es2-100": dict(es="es2", pop=100),
     # ES2 at the NCHL reference code's effective step: it updates with θ + σε instead of
@@ -651,8 +655,8 @@ def write_report(
         "",
         f"Test score = mean progress of the recommended solution over {budget.test.episodes} "
         "held-out episodes (their own seed stream; not counted in the budget); mean ± std over "
-        "seeds. The solution is the distribution mean (ES2, PGPE, OpenAI-ES, CMA-ES) or the "
-        "elite (ES1). Wall time: training only, per run, mean over seeds.",
+        "seeds. The solution is the distribution mean (ES2, PGPE, OpenAI-ES, CMA-ES), the "
+        "elite (ES1) or ES1's mean of its best (`recommend = mean`). Wall time: training only, per run, mean over seeds.",
         "",
         *lines,
         "",
