@@ -475,9 +475,14 @@ def test_a_hand_edited_config_toml_is_noted_on_resume_and_the_checkpoint_wins(
     assert "config.toml is not valid TOML" in capsys.readouterr().err
     resume(run, overrides={"gens": 5}, progress="off")  # an untouched file: nothing said
     assert capsys.readouterr().err == ""
-    # A run that began before a key existed lacks it: not an edit.
+    # A run that began before a key existed lacks it: not an edit (nor for a strategy
+    # without that key).
     toml.write_text(toml.read_text().replace('recommend = "elite"\n', ""))
     resume(run, overrides={"gens": 5}, progress="off")
+    assert capsys.readouterr().err == ""
+    train(_cfg(tmp_path / "es2", es="es2", pop=6, gens=1), progress="off")
+    assert "recommend" not in (tmp_path / "es2" / "config.toml").read_text()
+    resume(tmp_path / "es2", overrides={"gens": 2}, progress="off")
     assert capsys.readouterr().err == ""
     train(_cfg(tmp_path / "full", gens=5), progress="off")
     assert _strip(read_log(run)) == _strip(read_log(tmp_path / "full"))

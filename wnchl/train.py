@@ -561,7 +561,12 @@ def _edited_config(run_dir: Path, resolved: dict[str, Any]) -> str | None:
         return f"note: {path} is not valid TOML; the resume follows the checkpoint and rewrites it"
     ignore = set(EXECUTION_KEYS) | set(LIMIT_KEYS)
     keys = sorted(k for k in set(saved) | set(resolved) if k not in ignore)
-    diff = [k for k in keys if saved.get(k, _ADDED_LATER.get(k)) != resolved.get(k)]
+    def same(k: str) -> bool:
+        if k not in saved and k in _ADDED_LATER:  # absent: the run began before the key
+            return resolved.get(k) in (None, _ADDED_LATER[k])
+        return saved.get(k) == resolved.get(k)
+
+    diff = [k for k in keys if not same(k)]
     if not diff:
         return None
     shown = ", ".join(f"{k} = {saved.get(k)!r} there, {resolved.get(k)!r} here" for k in diff[:3])

@@ -656,7 +656,8 @@ def write_report(
         f"Test score = mean progress of the recommended solution over {budget.test.episodes} "
         "held-out episodes (their own seed stream; not counted in the budget); mean ± std over "
         "seeds. The solution is the distribution mean (ES2, PGPE, OpenAI-ES, CMA-ES), the "
-        "elite (ES1) or ES1's mean of its best (`recommend = mean`). Wall time: training only, per run, mean over seeds.",
+        "elite (ES1) or ES1's mean of its best (`recommend = mean`). Wall time: training "
+        "only, per run, mean over seeds.",
         "",
         *lines,
         "",
