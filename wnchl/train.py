@@ -561,6 +561,7 @@ def _edited_config(run_dir: Path, resolved: dict[str, Any]) -> str | None:
         return f"note: {path} is not valid TOML; the resume follows the checkpoint and rewrites it"
     ignore = set(EXECUTION_KEYS) | set(LIMIT_KEYS)
     keys = sorted(k for k in set(saved) | set(resolved) if k not in ignore)
+
     def same(k: str) -> bool:
         if k not in saved and k in _ADDED_LATER:  # absent: the run began before the key
             return resolved.get(k) in (None, _ADDED_LATER[k])
