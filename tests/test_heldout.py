@@ -144,3 +144,28 @@ def test_the_command_names_the_best_tested_solution(tmp_path: Path, capsys) -> N
     assert main([*args[:-4], "--out", str(tmp_path / "b"), "--gens", "3"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "give the budget as --max-evals, not --gens" in err
+
+
+def test_plot_draws_the_test_curve_of_tested_runs(tmp_path: Path, capsys) -> None:
+    pytest.importorskip("matplotlib")
+    from wnchl.commands.plot import group_runs
+
+    runs = []
+    for seed in (0, 1):
+        runs.append(str(tmp_path / f"s{seed}"))
+        train(_tested(tmp_path / f"s{seed}", seed=seed), progress="off")
+    g = group_runs(runs, "test", "evaluations")
+    (curve,) = g.values()
+    means = [[r["mean"] for _, r in sorted(read_scores(Path(run)).items())] for run in runs]
+    assert list(curve["x"]) == [12, 24, 36, 40] and int(curve["n"]) == 2
+    assert np.allclose(curve["mean"], np.mean(means, axis=0))
+    assert np.allclose(curve["std"], np.std(means, axis=0))
+    png = tmp_path / "t.png"
+    assert main(["plot", *runs, "--metric", "test", "--x", "evaluations", "--out", str(png)]) == 0
+    assert png.stat().st_size > 1000
+    untested = tmp_path / "plain"
+    train(make_config(_values(out=str(untested), max_evals=12)), progress="off")
+    capsys.readouterr()
+    assert main(["plot", str(untested), "--metric", "test", "--out", str(png)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "no held-out test scores" in err and "--test-every" in err

@@ -5,6 +5,8 @@ group is one curve (the mean over its runs, cut to its shortest run, which is sa
 a ± std band when there are several); a run given twice is refused. Fitness values of
 different units (VSR: metres, the Ant: its progress reward, Gymnasium: the env's return)
 never share an axis: each unit gets its own panel, labelled with it.
+``--metric test`` plots the held-out test mean at each mark instead (runs trained with
+``--test-every N``, and the learning study's: ``RUN/test_scores.jsonl``).
 Needs matplotlib (``pip install 'wnchl[plot]'``).
 """
 
@@ -20,7 +22,7 @@ import numpy as np
 from wnchl.errors import WnchlError
 from wnchl.outputs import check_output_file
 
-METRICS = ("best_so_far", "best", "mean")
+METRICS = ("best_so_far", "best", "mean", "test")
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -36,7 +38,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "--metric",
         choices=METRICS,
         default="best_so_far",
-        help="per-generation value to plot (default best_so_far)",
+        help="per-generation value to plot (default best_so_far), or test: the held-out "
+        "test mean at each mark of a run trained with --test-every",
     )
     p.add_argument("--x", choices=("gen", "evaluations"), default="gen", help="x axis")
     p.add_argument("--title", help="figure title")
@@ -80,11 +83,19 @@ def group_runs(runs: list[str], metric: str, x: str) -> dict[str, dict[str, Any]
                 label += " (" + ", ".join(f"{k}={v}" for k, v in sorted(options.items())) + ")"
         except (ValueError, KeyError, TypeError) as exc:
             raise WnchlError(f"{cfg_path}: not a run config ({type(exc).__name__})") from None
-        log = read_log(run)
-        if not log:
-            raise WnchlError(f"{run}: the log is empty")
-        xs = _column(log, x, run)
-        ys = _column(log, metric, run)
+        if metric == "test":
+            xs, ys = _test_curve(run, x)
+            if label in groups:  # one curve needs the same marks (the shortest run's)
+                first = groups[label][0][0]
+                n = min(len(first), len(xs))
+                if x == "evaluations" and not np.array_equal(first[:n], xs[:n]):
+                    raise WnchlError(f"{run}: tested at other marks than {label}'s other runs")
+        else:
+            log = read_log(run)
+            if not log:
+                raise WnchlError(f"{run}: the log is empty")
+            xs = _column(log, x, run)
+            ys = _column(log, metric, run)
         groups.setdefault(label, []).append((xs, ys))
         units.setdefault(label, fitness_unit(cfg))
     out = {}
@@ -102,6 +113,22 @@ def group_runs(runs: list[str], metric: str, x: str) -> dict[str, dict[str, Any]
             "unit": units[label],
         }
     return out
+
+
+def _test_curve(run: str, x: str) -> tuple[np.ndarray, np.ndarray]:
+    """(x, held-out test mean) at each of the run's marks; x is the mark (evaluations)
+    or the generation the mark's solution came from."""
+    from wnchl.heldout import SCORES, read_scores
+
+    scores = read_scores(Path(run))
+    if not scores:
+        raise WnchlError(
+            f"{run}: no held-out test scores ({SCORES}); train with --test-every N, "
+            "or plot another --metric"
+        )
+    marks = sorted(scores)
+    xs = [m if x == "evaluations" else scores[m]["generation"] for m in marks]
+    return np.array(xs, dtype=float), np.array([scores[m]["mean"] for m in marks])
 
 
 def _column(log: list[dict[str, Any]], key: str, run: str) -> np.ndarray:
@@ -161,7 +188,8 @@ def run(args: argparse.Namespace) -> int:
                 )
         ax.set_xlabel("generation" if args.x == "gen" else "evaluations (episodes)")
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))  # no "generation 0.25"
-        ax.set_ylabel(f"{args.metric.replace('_', ' ')}: {fitness_label(unit)}")
+        what = "held-out test mean" if args.metric == "test" else args.metric.replace("_", " ")
+        ax.set_ylabel(f"{what}: {fitness_label(unit)}")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     if args.title:
