@@ -31,7 +31,15 @@ from wnchl.checkpoint import Checkpoint, encode, read_checkpoint
 from wnchl.errors import ConfigError, WnchlError
 from wnchl.es import STRATEGIES, make_strategy
 from wnchl.evaluate import EvalSpec, evaluate_population
-from wnchl.limits import MAX_CONFIG_BYTES, MAX_EPISODES, MAX_INT, MAX_POP, check_mw, check_workers
+from wnchl.limits import (
+    MAX_CONFIG_BYTES,
+    MAX_EPISODES,
+    MAX_INT,
+    MAX_POP,
+    check_mw,
+    check_workers,
+    cores,
+)
 from wnchl.nets import table_to_genome
 from wnchl.parallel import BACKENDS, make_backend
 from wnchl.rundir import (  # noqa: F401 - the run file names are part of this module's API
@@ -523,7 +531,9 @@ class _Tests:
                 generation=int(state.generation),
                 book=book,
                 test=self.test,
-                workers=cfg.workers if cfg.backend != "serial" else 1,
+                # Local processes, whatever the training backend (a Ray cluster's
+                # workers are elsewhere).
+                workers=1 if cfg.backend == "serial" else min(cfg.workers, cores()),
             )
             best = heldout.record_mark(self.run.path, self.scores, rec, tested)
             say(
