@@ -19,6 +19,7 @@ import wnchl
 from wnchl import provenance
 from wnchl.cli import main
 from wnchl.errors import ConfigError
+from wnchl.heldout import read_scores
 from wnchl.train import make_config, read_log, resume, train
 
 register_toy()
@@ -190,6 +191,22 @@ def test_tensorboard_scalars_are_the_log_records(tmp_path: Path) -> None:
             assert seen[(tag, r["gen"])] == pytest.approx(r[key], rel=1e-6)  # float32 in TB
         assert seen[("budget/evaluations", r["gen"])] == r["evaluations"]
     assert json.loads((run / "config.json").read_text())["tensorboard"] is True
+    # The held-out tests of --test-every are scalars too, at their solution's generation.
+    tested = tmp_path / "tested"
+    args += ["--max-evals", "18", "--test-every", "6", "--test-episodes", "2"]
+    assert main([*args, "--out", str(tested), "--tensorboard", "--progress", "off"]) == 0
+    seen = {}
+    for f in (tested / "tensorboard").glob("events.out.tfevents.*"):
+        for rec in _tf_records(f):
+            ev = Event.FromString(rec)
+            for v in ev.summary.value:
+                if v.HasField("simple_value"):
+                    seen[(v.tag, ev.step)] = v.simple_value
+    scores = read_scores(tested)
+    assert sorted(scores) == [6, 12, 18]
+    for r in scores.values():
+        assert seen[("test/mean", r["generation"])] == pytest.approx(r["mean"], rel=1e-6)
+        assert seen[("test/std", r["generation"])] == pytest.approx(r["std"], rel=1e-6)
 
 
 def test_wandb_offline_logs_the_same_records(tmp_path: Path, monkeypatch) -> None:

@@ -35,7 +35,10 @@ COUNT_KEYS = ("evaluations", "env_steps")
 
 
 def tag(key: str) -> str:
-    """TensorBoard tag of a log record key: fitness/..., time/..., budget/..., es/..."""
+    """TensorBoard tag of a log record key: fitness/..., time/..., budget/..., test/...
+    (the held-out tests of --test-every: test_mean, test_std), es/..."""
+    if key.startswith("test_"):
+        return f"test/{key[5:]}"
     if key in FITNESS_KEYS:
         return f"fitness/{key}"
     if key in TIME_KEYS:

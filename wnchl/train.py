@@ -514,8 +514,11 @@ class _Tests:
                 file=sys.stderr,
             )
 
-    def before(self, evaluations: int, committed: tuple[Any, dict], say: Callable) -> None:
-        """Score every mark below ``evaluations`` (where the next generation would end)."""
+    def before(
+        self, evaluations: int, committed: tuple[Any, dict], say: Callable, log: Callable
+    ) -> None:
+        """Score every mark below ``evaluations`` (where the next generation would end);
+        ``say`` shows each result, ``log`` gives it to the trackers."""
         state, book = committed
         while self.pending and evaluations > self.pending[0]:
             mark = self.pending.pop(0)
@@ -536,6 +539,8 @@ class _Tests:
                 workers=1 if cfg.backend == "serial" else min(cfg.workers, cores()),
             )
             best = heldout.record_mark(self.run.path, self.scores, rec, tested)
+            # At the step of the generation the solution is ready for (the next record's).
+            log({"gen": int(state.generation), "test_mean": rec["mean"], "test_std": rec["std"]})
             say(
                 f"test at {mark} evaluations: {rec['mean']:.1f} ± {rec['std']:.1f} over "
                 f"{rec['episodes']} held-out episodes ({kind}"
@@ -855,7 +860,7 @@ def _loop(
             # An evaluation is one episode: a genome scored on K episodes costs K.
             cost = len(pop) * cfg.episodes
             if tests is not None:
-                tests.before(book["evaluations"] + cost, committed, bar.note)
+                tests.before(book["evaluations"] + cost, committed, bar.note, trackers.log)
             if cfg.max_evals is not None and book["evaluations"] + cost > cfg.max_evals:
                 break  # the budget is spent: a generation never exceeds it
             fitness, steps, evals = evaluate_population(
