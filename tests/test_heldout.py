@@ -116,8 +116,7 @@ def test_tests_added_on_resume_score_the_marks_still_ahead(tmp_path: Path, capsy
     "extra,message",
     [
         (dict(max_evals=None), "test_every counts evaluations"),
-        (dict(gens=5), "test_every counts evaluations"),
-        (dict(test_every=0), "test_every must be >= 1"),
+        (dict(test_every=-1), r"test_every must be >= 0 \(0: no tests\)"),
         (dict(test_every=5), r"test_every 5 is less than one generation \(6 evaluations\)"),
         (dict(test_episodes=0), "test_episodes must be in"),
     ],
@@ -141,9 +140,15 @@ def test_the_command_names_the_best_tested_solution(tmp_path: Path, capsys) -> N
     meta = wnchl.load_policy(run / BEST_TESTED).meta
     assert f"best-tested solution (elite at {meta['mark']} evaluations" in out
     assert f"over 3 held-out episodes, which picked it): {run / BEST_TESTED}" in out
-    assert main([*args[:-4], "--out", str(tmp_path / "b"), "--gens", "3"]) == 2
+    # --test-every 0 switches a recipe's tests off; a --gens limit stops before the marks.
+    assert main([*args[:-4], "--out", str(tmp_path / "b"), "--test-every", "0"]) == 0
+    assert not (tmp_path / "b" / heldout.SCORES).exists()
+    assert main([*args[:-4], "--out", str(tmp_path / "c"), "--gens", "3"]) == 0
+    assert sorted(read_scores(tmp_path / "c")) == [12]
+    capsys.readouterr()
+    assert main([*args[:7], "--test-every", "12", "--out", str(tmp_path / "d")]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "give the budget as --max-evals, not --gens" in err
+    assert err.count("\n") == 1 and "give the budget as --max-evals" in err
 
 
 def test_plot_draws_the_test_curve_of_tested_runs(tmp_path: Path, capsys) -> None:

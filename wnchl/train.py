@@ -130,8 +130,9 @@ class TrainConfig:
     task_kwargs: dict[str, Any] = field(default_factory=dict)
     tensorboard: bool = False  # also log each generation to RUN/tensorboard (wnchl.trackers)
     wandb: bool = False  # also log each generation to Weights & Biases
-    # Held-out tests every N evaluations (wnchl.heldout): RUN/test_scores.jsonl and
-    # RUN/best_tested.policy; the episodes are as long as training's and not in the budget.
+    # Held-out tests every N evaluations (wnchl.heldout; None or 0: none): test_scores.jsonl
+    # and best_tested.policy; the episodes are as long as training's and not in the budget.
+    # A --gens limit that stops the run first leaves the later marks untested.
     test_every: int | None = None
     test_episodes: int = 20
 
@@ -326,10 +327,11 @@ def validate(cfg: TrainConfig) -> None:
     )
     need(cfg.checkpoint_every >= 1, f"checkpoint_every must be >= 1, got {cfg.checkpoint_every}")
     if cfg.test_every is not None:
-        need(cfg.test_every >= 1, f"test_every must be >= 1, got {cfg.test_every}")
+        need(cfg.test_every >= 0, f"test_every must be >= 0 (0: no tests), got {cfg.test_every}")
         need(
-            cfg.max_evals is not None and cfg.gens is None,
-            "test_every counts evaluations: give the budget as --max-evals, not --gens",
+            cfg.test_every == 0 or cfg.max_evals is not None,
+            "test_every counts evaluations: give the budget as --max-evals "
+            "(or --test-every 0: no tests)",
         )
     need(
         1 <= cfg.test_episodes <= MAX_EPISODES,
@@ -500,7 +502,7 @@ class _Tests:
 
     def __init__(self, setup: _Setup, run: RunDir, book: dict[str, Any]) -> None:
         cfg = setup.cfg
-        assert cfg.test_every is not None and cfg.max_evals is not None  # validate()
+        assert cfg.test_every and cfg.max_evals is not None  # validate()
         self.setup, self.run = setup, run
         self.test = heldout.HeldOut(cfg.test_episodes, cfg.max_steps)
         self.scores = heldout.read_scores(run.path)
@@ -639,7 +641,7 @@ def _setup(cfg: TrainConfig) -> _Setup:
             f"max_evals {cfg.max_evals} is less than one generation ({strategy.popsize} "
             f"genomes x {cfg.episodes} episode(s) = {first} evaluations): nothing would train"
         )
-    if cfg.test_every is not None and cfg.test_every < first:
+    if cfg.test_every and cfg.test_every < first:
         raise ConfigError(
             f"test_every {cfg.test_every} is less than one generation ({first} evaluations): "
             "marks closer than that would score the same solution again"
@@ -836,7 +838,7 @@ def _loop(
     committed = written = (state, book)
     limit = cfg.gen_limit()
     bar = _Progress(progress, limit, cfg.max_evals, book)
-    tests = _Tests(setup, run, book) if cfg.test_every is not None else None
+    tests = _Tests(setup, run, book) if cfg.test_every else None  # 0: none
     # Trackers first: one that cannot start (W&B without a login) must not leave the
     # workers (or a local Ray) running.
     try:

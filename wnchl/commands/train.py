@@ -100,8 +100,9 @@ _FLAGS: list[tuple[str, Any, str]] = [
     (
         "--test-every",
         int,
-        "score the recommended solution on held-out episodes every N evaluations (needs "
-        "--max-evals; not counted in it): RUN/test_scores.jsonl, RUN/best_tested.policy",
+        "score the recommended solution on held-out episodes every N evaluations and at "
+        "the budget (needs --max-evals; not counted in it; 0: no tests): "
+        "RUN/test_scores.jsonl, RUN/best_tested.policy",
     ),
     ("--test-episodes", int, "held-out episodes per test (20)"),
 ]
