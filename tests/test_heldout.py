@@ -14,7 +14,7 @@ import wnchl.heldout as heldout
 from wnchl.cli import main
 from wnchl.errors import ConfigError
 from wnchl.experiments.marks import advance
-from wnchl.heldout import BEST_TESTED, HeldOut, marks_of, read_scores
+from wnchl.heldout import BEST_TESTED, HeldOut, marks_of, next_mark, read_scores
 from wnchl.train import make_config, resume, train
 
 register_toy()
@@ -35,7 +35,9 @@ def _values(**kw) -> dict:
 
 
 def _tested(out: Path, **kw) -> object:
-    return make_config(_values(out=str(out), max_evals=40, test_every=12, test_episodes=3, **kw))
+    return make_config(
+        _values(**{"max_evals": 40, "test_every": 12, "test_episodes": 3, **kw}, out=str(out))
+    )
 
 
 def _records(run: Path) -> dict[int, dict]:
@@ -46,6 +48,14 @@ def test_marks_are_the_multiples_and_the_budget() -> None:
     assert marks_of(12, 40) == [12, 24, 36, 40]
     assert marks_of(10, 30) == [10, 20, 30]
     assert marks_of(1000, 8) == [8]
+    for every, budget in [(3, 10), (5, 5), (7, 50), (1, 4)]:  # against the naive set
+        naive = sorted({*range(every, budget + 1, every), budget})
+        assert marks_of(every, budget) == naive
+        for lo in range(budget + 2):
+            want = [m for m in naive if m >= lo]
+            assert next_mark(every, budget, lo) == (want[0] if want else None)
+    # A run finds its marks one at a time: a huge budget costs nothing up front.
+    assert next_mark(40, 10**15, 10**14 + 1) == 10**14 + 40
 
 
 @pytest.mark.parametrize("es", ["es1", "es2"])
@@ -174,3 +184,37 @@ def test_plot_draws_the_test_curve_of_tested_runs(tmp_path: Path, capsys) -> Non
     assert main(["plot", str(untested), "--metric", "test", "--out", str(png)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "no held-out test scores" in err and "--test-every" in err
+
+
+def test_a_gens_stop_on_a_mark_tests_it_and_the_episodes_stay_the_runs(tmp_path: Path) -> None:
+    train(_tested(tmp_path / "budget", max_evals=24), progress="off")
+    # Four generations of six are exactly the budget: the last mark is reached and tested.
+    train(_tested(tmp_path / "gens", max_evals=24, gens=4), progress="off")
+    assert sorted(read_scores(tmp_path / "gens")) == [12, 24]
+    assert _records(tmp_path / "gens") == _records(tmp_path / "budget")
+    with pytest.raises(ConfigError, match=r"tested on 3 episodes; resume with --test-episodes 3"):
+        resume(tmp_path / "gens", overrides=dict(gens=6, test_episodes=5), progress="off")
+    assert sorted(read_scores(tmp_path / "gens")) == [12, 24]  # nothing was run
+
+
+def test_zoo_add_takes_a_tested_run_and_refuses_a_best_mark_without_its_record(
+    tmp_path: Path, capsys
+) -> None:
+    import json
+
+    run = tmp_path / "random"
+    train(_tested(run, es="random", elite_reeval=None), progress="off")
+    assert not (run / "recommended.policy").exists()  # random search recommends nothing
+    zoo = ["zoo", "add", "toy-random", str(run), "--dir", str(tmp_path / "zoo")]
+    assert main([*zoo, "--fresh", "0"]) == 0
+    (entry,) = json.loads((tmp_path / "zoo" / "index.json").read_text())
+    best = wnchl.load_policy(run / BEST_TESTED).meta
+    assert (entry["test_mean"], entry["evaluations"]) == (best["test_mean"], best["evaluations"])
+    # A kill between best_tested.policy and the scores file, then the record lost.
+    scores = read_scores(run)
+    del scores[best["mark"]]
+    heldout.write_scores(run, scores)
+    capsys.readouterr()
+    assert main([*zoo, "--fresh", "0", "--replace"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"its mark ({best['mark']}) has no record" in err

@@ -477,6 +477,7 @@ def test_a_hand_edited_config_toml_is_noted_on_resume_and_the_checkpoint_wins(
     assert capsys.readouterr().err == ""
     # A run that began before a key existed lacks it: not an edit (nor for a strategy
     # without that key).
+    assert 'recommend = "elite"\n' in toml.read_text()
     toml.write_text(toml.read_text().replace('recommend = "elite"\n', ""))
     resume(run, overrides={"gens": 5}, progress="off")
     assert capsys.readouterr().err == ""

@@ -113,14 +113,16 @@ def score_mark(
     book: dict[str, Any],
     test: HeldOut,
     workers: int = 1,
+    held: tuple[Any, list[int]] | None = None,
 ) -> tuple[dict[str, Any], Policy]:
     """Score ``genome`` (the run's solution at ``mark``) on the held-out test: its
-    record and its policy, whose metadata carries the test."""
+    record and its policy, whose metadata carries the test. ``held``: the test's task
+    and seeds, when already built (:func:`heldout_task`)."""
     import wnchl
     from wnchl.evaluate import evaluate_policy
 
     spec = cfg.eval_spec()
-    task, seeds = heldout_task(cfg.task, dict(cfg.task_kwargs), test)
+    task, seeds = held or heldout_task(cfg.task, dict(cfg.task_kwargs), test)
     policy = wnchl.policy_from_genome(genome, **spec.policy_kwargs(task))
     t0 = time.perf_counter()
     s = evaluate_policy(
@@ -167,7 +169,20 @@ def record_mark(
     return best
 
 
+def next_mark(test_every: int, budget: int, lo: int) -> int | None:
+    """The first mark at or above ``lo`` of a run tested every ``test_every``
+    evaluations up to ``budget`` (the multiples, and the budget itself); None past it."""
+    if lo > budget:
+        return None
+    m = max(test_every, -(-lo // test_every) * test_every)
+    return min(m, budget)
+
+
 def marks_of(test_every: int, budget: int) -> list[int]:
-    """The marks of a run tested every ``test_every`` evaluations up to ``budget``: the
-    multiples, and the budget itself."""
-    return sorted({*range(test_every, budget + 1, test_every), budget})
+    """Every mark of such a run (for small budgets: a run finds them one at a time)."""
+    out: list[int] = []
+    m = next_mark(test_every, budget, 1)
+    while m is not None:
+        out.append(m)
+        m = next_mark(test_every, budget, m + 1)
+    return out

@@ -504,17 +504,25 @@ class _Tests:
         cfg = setup.cfg
         assert cfg.test_every and cfg.max_evals is not None  # validate()
         self.setup, self.run = setup, run
+        self.every, self.budget = cfg.test_every, cfg.max_evals
         self.test = heldout.HeldOut(cfg.test_episodes, cfg.max_steps)
+        # Built now, so that a test that cannot run fails before hours of training.
+        self.held = heldout.heldout_task(cfg.task, dict(cfg.task_kwargs), self.test)
         self.scores = heldout.read_scores(run.path)
-        done = int(book["evaluations"])
-        todo = [m for m in heldout.marks_of(cfg.test_every, cfg.max_evals) if m not in self.scores]
-        self.pending = [m for m in todo if m >= done]
-        if len(todo) > len(self.pending):
+        self.cursor = done = int(book["evaluations"])  # marks below it were passed
+        below = sum(1 for m in self.scores if m < done and m % self.every == 0)
+        if done > 0 and (done - 1) // self.every > below:
             print(
-                f"note: {len(todo) - len(self.pending)} test mark(s) below {done} evaluations "
-                "were passed before this run was tested; they stay untested",
+                f"note: {(done - 1) // self.every - below} test mark(s) below {done} "
+                "evaluations were passed before this run was tested; they stay untested",
                 file=sys.stderr,
             )
+
+    def _pending(self) -> int | None:
+        m = heldout.next_mark(self.every, self.budget, self.cursor)
+        while m is not None and m in self.scores:
+            m = heldout.next_mark(self.every, self.budget, m + 1)
+        return m
 
     def before(
         self, evaluations: int, committed: tuple[Any, dict], say: Callable, log: Callable
@@ -522,10 +530,12 @@ class _Tests:
         """Score every mark below ``evaluations`` (where the next generation would end);
         ``say`` shows each result, ``log`` gives it to the trackers."""
         state, book = committed
-        while self.pending and evaluations > self.pending[0]:
-            mark = self.pending.pop(0)
+        mark = self._pending()
+        while mark is not None and evaluations > mark:
+            self.cursor = mark + 1
             genome, kind = heldout.solution(self.setup.strategy, state, book)
             if genome is None:
+                mark = self._pending()
                 continue
             cfg = self.setup.cfg
             rec, tested = heldout.score_mark(
@@ -539,6 +549,7 @@ class _Tests:
                 # Local processes, whatever the training backend (a Ray cluster's
                 # workers are elsewhere).
                 workers=1 if cfg.backend == "serial" else min(cfg.workers, cores()),
+                held=self.held,
             )
             best = heldout.record_mark(self.run.path, self.scores, rec, tested)
             # At the step of the generation the solution is ready for (the next record's).
@@ -548,6 +559,20 @@ class _Tests:
                 f"{rec['episodes']} held-out episodes ({kind}"
                 f"{', best so far' if best else ''}, {rec['test_time']:.1f} s)"
             )
+            mark = self._pending()
+
+
+def _check_test_episodes(run_dir: Path, cfg: TrainConfig) -> None:
+    """One run's marks are tested on the same episodes, or their means would not compare
+    (best_tested.policy, the curves)."""
+    if not cfg.test_every:
+        return
+    had = sorted({int(r["episodes"]) for r in heldout.read_scores(run_dir).values()})
+    if had and had != [cfg.test_episodes]:
+        raise ConfigError(
+            f"{run_dir}: its marks were tested on {', '.join(map(str, had))} episodes; "
+            f"resume with --test-episodes {had[-1]} (not {cfg.test_episodes})"
+        )
 
 
 def _resolve(cfg: TrainConfig, strategy: Any) -> dict[str, Any]:
@@ -644,7 +669,8 @@ def _setup(cfg: TrainConfig) -> _Setup:
     if cfg.test_every and cfg.test_every < first:
         raise ConfigError(
             f"test_every {cfg.test_every} is less than one generation ({first} evaluations): "
-            "marks closer than that would score the same solution again"
+            "marks closer than that would score the same solution again (--test-every 0: "
+            "no tests)"
         )
     return _Setup(cfg, spec, pkw, dim, strategy)
 
@@ -804,6 +830,7 @@ def resume(
             )
         values["out"] = str(run_dir)
         setup = _setup(make_config(values, source=str(source)))
+        _check_test_episodes(run.path, setup.cfg)
         if ck is None:
             return _start(setup, run, progress, callback, start_genome(setup, run.path))
         state, book = ck.state, dict(ck.book)
@@ -911,6 +938,8 @@ def _loop(
             bar.update(rec)
             if callback is not None:
                 callback(rec)
+        if tests is not None:  # a --gens stop: the marks it reached exactly
+            tests.before(committed[1]["evaluations"] + 1, committed, bar.note, trackers.log)
         if committed is not written:  # the last generation, or a stop on the budget
             run.write_checkpoint(encode_checkpoint(cfg, *committed))
         _write_recommended(run, *committed, setup)  # at the end, with the final counts

@@ -78,6 +78,9 @@ def group_runs(runs: list[str], metric: str, x: str) -> dict[str, dict[str, Any]
             cfg: dict[str, Any] = json.loads(cfg_path.read_text(encoding="utf-8"))
             model = cfg["model"] + (f" mw={cfg['mw']}" if cfg.get("mw") else "")
             label = f"{cfg['task']} {model} {cfg['es']}"
+            # ES1 settings that change what a run is (its search, or the solution tested).
+            label += "-reeval" if cfg.get("elite_reeval") else ""
+            label += "-mean" if cfg.get("recommend") == "mean" else ""
             options = cfg.get("task_kwargs") or {}
             if options:  # runs on other episodes or nets are not one curve
                 label += " (" + ", ".join(f"{k}={v}" for k, v in sorted(options.items())) + ")"

@@ -67,7 +67,8 @@ def _add(args: argparse.Namespace) -> int:
     scores = read_scores(run)
     if not scores and (run / "config.json").exists() and (run / "checkpoint.npz").exists():
         return _add_train_run(args, run)
-    if not scores or not (run / RECOMMENDED).exists() or not (run / "config.json").exists():
+    solution = (run / RECOMMENDED).exists() or (run / BEST_TESTED).exists()  # random: no mean
+    if not scores or not solution or not (run / "config.json").exists():
         raise WnchlError(
             f"{run}: not a run directory of `wnchl experiment learning` or `wnchl train`"
         )
@@ -76,7 +77,12 @@ def _add(args: argparse.Namespace) -> int:
     source = run / BEST_TESTED if (run / BEST_TESTED).exists() else run / RECOMMENDED
     mark = wnchl.load_policy(source).meta.get("mark")
     rec = scores.get(mark) if isinstance(mark, int) else None
-    rec = rec or scores[max(scores)]
+    if rec is None and source.name == BEST_TESTED:
+        raise WnchlError(
+            f"{source}: its mark ({mark}) has no record in {run / 'test_scores.jsonl'} "
+            "(the run was stopped inside a test); `wnchl train --resume` tests it again"
+        )
+    rec = rec or scores[max(scores)]  # a run scored before marks were recorded in files
     mean, std, episodes = rec["mean"], rec["std"], rec["episodes"]
     fresh = limits.integer("--fresh", args.fresh, lo=0)
     workers = limits.check_workers(args.workers, "--workers")  # the same cap as everywhere
