@@ -14,7 +14,7 @@ import wnchl.heldout as heldout
 from wnchl.cli import main
 from wnchl.errors import ConfigError
 from wnchl.experiments.marks import advance
-from wnchl.heldout import BEST_TESTED, HeldOut, marks_of, next_mark, read_scores
+from wnchl.heldout import BEST_TESTED, HeldOut, next_mark, read_scores
 from wnchl.train import make_config, resume, train
 
 register_toy()
@@ -45,12 +45,9 @@ def _records(run: Path) -> dict[int, dict]:
 
 
 def test_marks_are_the_multiples_and_the_budget() -> None:
-    assert marks_of(12, 40) == [12, 24, 36, 40]
-    assert marks_of(10, 30) == [10, 20, 30]
-    assert marks_of(1000, 8) == [8]
-    for every, budget in [(3, 10), (5, 5), (7, 50), (1, 4)]:  # against the naive set
+    assert (next_mark(12, 40, 37), next_mark(1000, 8, 1), next_mark(10, 30, 31)) == (40, 8, None)
+    for every, budget in [(3, 10), (5, 5), (7, 50), (1, 4), (12, 40)]:  # the naive set
         naive = sorted({*range(every, budget + 1, every), budget})
-        assert marks_of(every, budget) == naive
         for lo in range(budget + 2):
             want = [m for m in naive if m >= lo]
             assert next_mark(every, budget, lo) == (want[0] if want else None)

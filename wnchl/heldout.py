@@ -176,13 +176,3 @@ def next_mark(test_every: int, budget: int, lo: int) -> int | None:
         return None
     m = max(test_every, -(-lo // test_every) * test_every)
     return min(m, budget)
-
-
-def marks_of(test_every: int, budget: int) -> list[int]:
-    """Every mark of such a run (for small budgets: a run finds them one at a time)."""
-    out: list[int] = []
-    m = next_mark(test_every, budget, 1)
-    while m is not None:
-        out.append(m)
-        m = next_mark(test_every, budget, m + 1)
-    return out
