@@ -15,6 +15,8 @@ INPUT_ACTIVATIONS = ("tanh", "identity")
 ACTIVATION_DTYPES = ("float", "int16", "int8")
 # Initial weights of HL / NcHL: zeros, or U(-0.1, 0.1) drawn from the policy's seed.
 W0_INITS = ("zeros", "uniform")
+# ES1's recommended solution (wnchl train --recommend): its elite or its mean of the n best.
+ES1_RECOMMEND = ("elite", "mean")
 # How a controller's arithmetic is done: IEEE floating point, or integer fixed point
 # (Q7 / Q15 activations, integer rules and sums: docs/export.md, "Fixed-point arithmetic").
 ARITHMETICS = ("float", "fixed")

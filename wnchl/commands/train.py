@@ -16,7 +16,6 @@ from typing import Any
 from wnchl.commands.flags import add_task_arg, parse_task_args
 from wnchl.errors import ConfigError
 from wnchl.es import STRATEGIES
-from wnchl.es.es1 import RECOMMEND
 from wnchl.heldout import BEST_TESTED
 from wnchl.parallel import BACKENDS
 from wnchl.rundir import RECOMMENDED
@@ -24,6 +23,7 @@ from wnchl.train import load_config_file, make_config, resume, train
 from wnchl.vocab import (
     ACTIVATION_DTYPES,
     ARITHMETICS,
+    ES1_RECOMMEND,
     INPUT_ACTIVATIONS,
     MODELS,
     PROGRESS,
@@ -115,7 +115,7 @@ _CHOICES: dict[str, tuple[str, ...]] = {
     "--backend": BACKENDS,
     "--input-activation": INPUT_ACTIVATIONS,
     "--w0": W0_INITS,
-    "--recommend": RECOMMEND,
+    "--recommend": ES1_RECOMMEND,
     "--arithmetic": ARITHMETICS,
     "--activation-dtype": ACTIVATION_DTYPES,
 }

@@ -32,8 +32,7 @@ import numpy as np
 from wnchl.errors import ConfigError
 from wnchl.es.base import Strategy, StrategyState, popsize_at_least, positive
 from wnchl.seeding import STREAM_INIT, STREAM_NOISE, rng_for
-
-RECOMMEND = ("elite", "mean")  # ES1's recommended solution (wnchl train --recommend)
+from wnchl.vocab import ES1_RECOMMEND
 
 
 @dataclass(frozen=True)
@@ -78,8 +77,10 @@ class ES1(Strategy):
             raise ConfigError(f"parents must be in [1, pop = {self.popsize}], got {parents}")
         self.init_range = positive("init_range", init_range)
         self.elite_reeval = bool(elite_reeval)
-        if recommend not in RECOMMEND:
-            raise ConfigError(f"recommend must be one of {', '.join(RECOMMEND)}, got {recommend!r}")
+        if recommend not in ES1_RECOMMEND:
+            raise ConfigError(
+                f"recommend must be one of {', '.join(ES1_RECOMMEND)}, got {recommend!r}"
+            )
         self.recommend = recommend
 
     def init(self, seed: int, dim: int) -> ES1State:
