@@ -31,13 +31,15 @@ STUDY+=(--progress lines)
 #    and is the RQ2 arm either way). ~3 x 20-35 min on a fast host.
 "${STUDY[@]}" --stage confirm --arms es1-reeval
 
-# 3. The screen's other arms, 2 seeds each at 10k (~12 x 1.5 h).
-"${STUDY[@]}" --stage screen
-
-# 3b. ES1 recommending its mean of the n best instead of its elite (the same search): at
+# 3. ES1 recommending its mean of the n best instead of its elite (the same search): at
 #    25k the three es1-reeval runs' means scored 982 held-out against their elites' 825
 #    (tools/es1_mean_vs_elite.py). The goal's best candidate, to 25k x 3 seeds.
 "${STUDY[@]}" --stage confirm --arms es1-reeval-mean
+
+# 3b. The screen's arms, 2 seeds each at 10k: all done but es1-raw (the paper's ES1 on
+#    raw observations, the tanh-against-raw comparison for ES1; ~2 x 12 min), which can
+#    change the screen's two best, so it comes before their confirm.
+"${STUDY[@]}" --stage screen
 
 # 4. Confirm: the screen's two best arms to 25k x 3 seeds (es1-reeval seed 0 is at 14.3k).
 "${STUDY[@]}" --stage confirm

@@ -49,6 +49,9 @@ STAGES = ("screen", "confirm", "transfer")
 ARMS: dict[str, dict[str, Any]] = {
     "es1": dict(es="es1", pop=40, sigma=0.35),
     "es1-reeval": dict(es="es1", pop=40, sigma=0.35, elite_reeval=True),
+    # The paper's ES1 on raw observations (the authors' code feeds the Ant's unsquashed):
+    # the issue's tanh-against-raw comparison for the strategy that leads the screen.
+    "es1-raw": dict(es="es1", pop=40, sigma=0.35, input_activation="identity"),
     # The same search; the run recommends (and the marks score) ES1's mean of the n best
     # instead of its elite (docs/results.md, "ES1's mean"). Not screened: its search is
     # es1-reeval's, so it goes straight to confirm.
@@ -74,6 +77,7 @@ SCREEN_ARMS = (
     "openai-es",
     "sep-cmaes",
     "pgpe-raw",
+    "es1-raw",
 )
 # The screen and confirm task; transfer targets: (task, model, mw).
 STUDY_TASK = ("ant-medium", "nchl", None)
