@@ -210,3 +210,17 @@ def test_zoo_add_of_a_warm_started_train_run_scores_it_afresh_and_counts_its_sta
     # A train run has no held-out score to fall back on.
     assert main(["zoo", "add", "toy-w3", str(tmp_path / "b"), "--fresh", "0"]) == 2
     assert "--fresh" in capsys.readouterr().err
+
+
+def test_a_tested_run_directory_names_its_held_out_pick(tmp_path: Path, capsys) -> None:
+    # A run directory means its best.policy everywhere; a tested run says where the
+    # held-out tests' pick is, on stderr (stdout may be a command's JSON).
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "best.policy").write_text("{}")
+    assert zoo.policy_file(str(run)) == run / "best.policy"
+    assert capsys.readouterr().err == ""
+    (run / "best_tested.policy").write_text("{}")
+    assert zoo.policy_file(str(run)) == run / "best.policy"
+    err = capsys.readouterr()
+    assert err.out == "" and f"held-out tests picked {run / 'best_tested.policy'}" in err.err

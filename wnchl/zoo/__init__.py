@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import math
 import re
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -82,9 +83,17 @@ def resolve(spec: str) -> str:
 
 def policy_file(spec: str) -> Path:
     """A POLICY argument's file: a policy file, a run directory's best.policy, or zoo:NAME."""
+    from wnchl.heldout import BEST_TESTED
+
     path = Path(resolve(spec))
     if path.is_dir():
         if (path / "best.policy").exists():
+            if (path / BEST_TESTED).exists():  # a tested run: the pick a user likely wants
+                print(
+                    f"note: {path} takes its best.policy (the best training episode); "
+                    f"the held-out tests picked {path / BEST_TESTED}",
+                    file=sys.stderr,
+                )
             return path / "best.policy"
         raise WnchlError(
             f"{path}: a directory without best.policy (not a run directory, or a run that "
