@@ -79,16 +79,29 @@ def test_the_arithmetic_record_names_the_kernels_and_a_changed_one_is_noted_on_r
     assert provenance.arithmetic_change(old, here, "wnchl") is None
     assert provenance.arithmetic_change(here, here, "nchl") is None
     assert provenance.arithmetic_change(old, here, "nchl", fixed=True) is None  # integers
-    # The same for WNcHL's row-by-row products, where a training controller takes them:
-    # compact caches from 32 slots, window sums (caches over 2 MiB) from 8, slot caches
-    # (M_w <= 10) never.
-    old = {k: v for k, v in here.items() if k != "wnchl_products"}
+    # The same for WNcHL's products, where a training controller's rounding changed:
+    # "2-row" -> "rows": compact caches (11..323 slots on ant-high) from 32 slots, window
+    # sums (bigger windows) from 8; "rows" -> "fixed order": every compact-caches
+    # window, no window sums; slot caches (M_w <= 10) never.
     ant = (28, 256, 128, 8)
-    for mw, told in ((2, False), (10, False), (31, False), (32, True), (400, True)):
-        note = provenance.arithmetic_change(old, here, "wnchl", mw=mw, sizes=ant)
+    for then, cases in (
+        ("2-row", ((2, False), (10, False), (11, True), (31, True), (32, True), (400, True))),
+        ("rows", ((2, False), (10, False), (11, True), (31, True), (323, True), (400, False))),
+    ):
+        old = {**here, "wnchl_products": then}
+        if then == "2-row":
+            del old["wnchl_products"]  # records before the key: the 2-row products
+        for mw, told in cases:
+            note = provenance.arithmetic_change(old, here, "wnchl", mw=mw, sizes=ant)
+            assert (note is not None) == told, (then, mw)
+            if told:
+                assert note is not None and f"the WNcHL products {then} -> fixed order" in note
+    # Between the two old versions, as the rule of the day said: compact caches from 32.
+    old_rows = {**here, "wnchl_products": "rows"}
+    older = {k: v for k, v in here.items() if k != "wnchl_products"}
+    for mw, told in ((31, False), (32, True), (400, True), (7, False)):
+        note = provenance.arithmetic_change(older, old_rows, "wnchl", mw=mw, sizes=ant)
         assert (note is not None) == told, mw
-        if told:
-            assert note is not None and "the WNcHL products 2-row -> rows" in note
     assert provenance.arithmetic_change(old, here, "wnchl", mw=400, sizes=ant, fixed=True) is None
     assert provenance.arithmetic_change(old, here, "nchl") is None
 

@@ -99,9 +99,11 @@ def _cpu_model() -> str:
 # How a single NcHL controller updates W (wnchl/models/nchl_update.py): its rounding is
 # part of a run's arithmetic. "rank-8 gemm" (one BLAS product a layer) until 2026-12-24.
 NCHL_UPDATE = "synapse loop"
-# How WNcHL takes its skinny products (wnchl/models/wnchl.py): "2-row" until 2026-12-24;
-# windows below WINDOW_ROWS_MIN_K slots round as before.
-WNCHL_PRODUCTS = "rows"
+# How WNcHL takes its skinny products (wnchl/models/wnchl.py): "2-row" until 2026-12-24,
+# "rows" (one row at a time: window sums from WINDOW_ROWS_MIN_K slots, compact caches from
+# 32) until 2026-12-25, then "fixed order" (compact caches: wnchl_products.py's loops, each
+# sum in one order whatever the CPU; window sums as "rows").
+WNCHL_PRODUCTS = "fixed order"
 
 
 def arithmetic() -> dict[str, Any]:
@@ -137,19 +139,32 @@ def arithmetic() -> dict[str, Any]:
     }
 
 
-def _wnchl_rows_change_bits(sizes: tuple[int, ...] | None, mw: int | None) -> bool:
+def _wnchl_rounding(products: str, form: str, mw: int) -> str:
+    """How a float WNcHL training controller of this form and window rounds under the
+    products version ``products`` (:data:`WNCHL_PRODUCTS` of the day)."""
+    from wnchl.models.wnchl import WINDOW_ROWS_MIN_K
+
+    if form == "window":
+        return "2-row" if products == "2-row" or mw < WINDOW_ROWS_MIN_K else "rows"
+    if form == "compact caches":
+        if products in ("2-row", "rows"):  # "rows" took them one at a time from 32 slots
+            return "rows" if products == "rows" and mw >= 32 else "2-row"
+        return products
+    return "slot caches"  # never changed
+
+
+def _wnchl_products_change_bits(
+    then: str, now: str, sizes: tuple[int, ...] | None, mw: int | None
+) -> bool:
     """Whether a float WNcHL training controller (single, float64) of this net and window
-    takes the row-by-row products at some step: compact caches from 32 filled slots,
-    window sums from 8; slot caches never."""
-    from wnchl.models.wnchl import COMPACT_ROWS_MIN_K, WINDOW_ROWS_MIN_K, choose_form
+    rounds differently under products versions ``then`` and ``now``."""
+    from wnchl.models.wnchl import choose_form
     from wnchl.nets import Net
 
     if sizes is None or mw is None:
         return False
     form = choose_form(Net(tuple(sizes)), mw, False, 8)
-    if form == "compact caches":
-        return mw >= COMPACT_ROWS_MIN_K
-    return form == "window" and mw >= WINDOW_ROWS_MIN_K
+    return _wnchl_rounding(then, form, mw) != _wnchl_rounding(now, form, mw)
 
 
 def arithmetic_change(
@@ -177,9 +192,9 @@ def arithmetic_change(
         a, b = then.get("nchl_update", "rank-8 gemm"), now.get("nchl_update")
         if a != b:
             diffs.append(f"the NcHL update {a} -> {b}")
-    if model == "wnchl" and not fixed and _wnchl_rows_change_bits(sizes, mw):
-        a, b = then.get("wnchl_products", "2-row"), now.get("wnchl_products")
-        if a != b:
+    if model == "wnchl" and not fixed:
+        a, b = then.get("wnchl_products", "2-row"), str(now.get("wnchl_products"))
+        if _wnchl_products_change_bits(str(a), b, sizes, mw):
             diffs.append(f"the WNcHL products {a} -> {b}")
     if not diffs:
         return None

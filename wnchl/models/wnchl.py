@@ -16,10 +16,10 @@ without ever forming W. Three evaluations of the same sums, chosen by M_w and ba
 * **Compact caches** (single controllers, SLOT_CACHE_MAX_MW < M_w, within the cap). Same sums
   with each slot's C factors kept beside the window, ``C∘p^k`` on the pre side and
   ``½C∘q^k`` on the post side, and the A, B, D terms as three extra rows on either side,
-  so that a layer is one ``(2 × n_in)·(n_in × (3 + K))`` product that makes every pre
-  sum at once, ``[η∘x; x]·E``, one ``(2 × (3 + K))·((3 + K) × n_out)`` product and
-  ``z = h_0 + η∘h_1``: 6 numpy calls a layer instead of 7 and the same memory traffic,
-  for twice the window's memory.
+  so that a layer is the pre sums ``S = (η∘x)·E``, ``T = x·E`` (every pre sum at once),
+  ``z = S·V + η∘(T·V)`` and the tanh. The two products run in C (wnchl_products.py:
+  each table read once for both rows, every sum in a fixed order, so the bits depend on
+  no BLAS kernel), for twice the window's memory.
 * **Slot caches** (single controllers with a small window). Each slot's U and V blocks
   (8 columns each) are kept beside the window, filled once when the slot is written, so
   a layer is two matrix-vector products. Four times the arithmetic and ~16x the memory of
@@ -53,14 +53,14 @@ from wnchl.nets import Net
 # counts, and the window is half the bytes). Then window sums, as for every batch.
 SLOT_CACHE_MAX_MW = 10
 COMPACT_CACHE_MAX_BYTES = 2 << 20
-# From this many filled slots on, the skinny products are taken one row at a time:
-# OpenBLAS runs a 2-row product through gemm's small-m path, 2-4x slower than two 1-row
-# ones (10.4 vs 5.0 µs for (2 x 100) · (100 x 256) on an AVX-512 EPYC; ant-high at M_w =
-# 97: single 0.78x, batched P = 8 0.71x: tools/controller_step_ab.py). Below, extra calls
-# cost more than they save (the M_w sweep of bench/bench_scaling.py: single compact
-# caches even at 32, 10 % dearer at 12; batches even at 8). The same sums, other rounding
-# (tests/test_models.py bounds both against the naive rebuild); M_w = 2 keeps its bits.
-COMPACT_ROWS_MIN_K = 32
+# From this many filled slots on, the window sums' skinny products are taken one row at a
+# time: OpenBLAS runs a 2-row product through gemm's small-m path, 2-4x slower than two
+# 1-row ones (10.4 vs 5.0 µs for (2 x 100) · (100 x 256) on an AVX-512 EPYC; ant-high at
+# M_w = 97, batched P = 8: 0.71x, tools/controller_step_ab.py). Below, the extra calls
+# cost more than they save (the M_w sweep of bench/bench_scaling.py: batches even at 8).
+# The same sums, other rounding (tests/test_models.py bounds both against the naive
+# rebuild); M_w = 2 keeps its bits. The compact caches take both rows in one pass of their
+# own loops (wnchl_products.py).
 WINDOW_ROWS_MIN_K = 8
 
 
@@ -133,7 +133,7 @@ class WNcHL(PlasticBase):
         if self.form == "window":
             self._set_k()
             return
-        self._E[3:] = 0
+        self._E[:, 3:] = 0
         self._V[3:] = 0
         for k in range(self.filled):
             self._fill_compact_slot(k)
@@ -444,82 +444,73 @@ class WNcHL(PlasticBase):
 
     # --- compact caches (single controller, mid-sized window) -------------------------
     def _init_compact_caches(self) -> None:
+        from wnchl.models.wnchl_products import LayerProducts
+
         net, dt, m = self.net, self.dtype, self.mw
         n, n0 = net.n_neurons, net.sizes[0]
-        self._n_pre = n - net.sizes[-1]
-        pre, post = slice(0, self._n_pre), slice(n0, n)
+        self._n_pre = n_pre = n - net.sizes[-1]
+        pre, post = slice(0, n_pre), slice(n0, n)
         e, a, b, c, d = (self.rules[0, :, i] for i in range(5))  # (N,) each
         half = dt.type(0.5)
-        # Pre table E, columns = pre neurons: rows [1, D, A∘P̄, C∘p^0, ..., C∘p^(M-1)].
-        # With x a layer's pre activations, [η∘x; x] · E[:, layer]ᵀ is the (2, 3 + K) table
-        #   g = [[S_1, S_D, S_A, S_C^0 ...], [T_1, T_D, T_A, T_C^0 ...]]  (S: η-weighted).
-        # Post table V, columns = post neurons: rows ½[B∘Q̄, K·D, 1, C∘q^0, ...], so that
-        # h = g · V[:, layer] and z = h[0] + η∘h[1]. Rows A∘P̄ and B∘Q̄ follow P̄ every step,
-        # the K row the fill; a slot's rows are written with it.
-        self._E = np.zeros((3 + m, self._n_pre), dtype=dt)
-        self._E[0] = 1
-        self._E[1] = d[pre]
-        self._e_a = np.ascontiguousarray(a[pre])  # times P̄ -> E[2]
-        self._e_c = np.ascontiguousarray(c[pre])  # times a slot's activations -> its E row
+        # Pre table E (n_pre, 3 + M): for each pre neuron the factors of every pre sum,
+        # columns [1, D, A∘P̄, C∘p^0, ..., C∘p^(M-1)]. With x a layer's pre activations,
+        # S = (η∘x) · E and T = x · E are all the pre sums [S_1, S_D, S_A, S_C^k ...] and
+        # [T_1, ...]. Post table V (3 + M, n_post): rows ½[B∘Q̄, K·D, 1, C∘q^0, ...], so
+        # z = S · V + η∘(T · V). Both products a layer read each table once
+        # (wnchl_products.py). Column A∘P̄ and row B∘Q̄ follow P̄ every step, the K row
+        # the fill; a slot's column and row are written with it.
+        self._E = np.zeros((n_pre, 3 + m), dtype=dt)
+        self._E[:, 0] = 1
+        self._E[:, 1] = d[pre]
+        self._e_a = np.ascontiguousarray(a[pre])  # times P̄ -> E[:, 2]
+        self._e_c = np.ascontiguousarray(c[pre])  # times a slot's activations -> its column
         self._V = np.zeros((3 + m, n - n0), dtype=dt)
         self._V[2] = half
         self._v_b = half * b[post]  # times Q̄ -> V[0]
         self._v_d = half * d[post]  # times K -> V[1]
         self._v_c = half * c[post]  # times a slot's activations -> its V row
         self._eta = np.ascontiguousarray(e)
-        self._x2 = np.zeros((2, n), dtype=dt)  # [η∘a; a] of this step: x2[1] = the step
-        self._g = [np.zeros((2, 3 + m), dtype=dt) for _ in range(net.n_layers)]  # (2, 3 + K)
-        self._h = [np.zeros((2, k), dtype=dt) for k in net.sizes[1:]]
-        self._cviews: dict[int, list] = {}
-        # Views made once (a step is ~20 numpy calls: view making would be a good part).
-        x2, pbar = self._x2, self._pbar[0]
+        self._act_row = act = np.zeros(n, dtype=dt)  # this step's activations
+        off = net.neuron_offsets
+        self._products = []
+        for l in range(1, net.n_layers + 1):
+            pr, po = slice(off[l - 1], off[l]), slice(off[l] - n0, off[l + 1] - n0)
+            self._products.append(
+                (
+                    LayerProducts(
+                        act[pr],
+                        self._eta[pr],
+                        self._E[pr],
+                        self._V[:, po],
+                        self._eta[off[l] : off[l + 1]],
+                        np.zeros(po.stop - po.start, dtype=dt),
+                    ),
+                    act[off[l] : off[l + 1]],  # where this layer's output goes
+                )
+            )
+        pbar = self._pbar[0]
         self._cstep = (
-            x2[1, :n0],  # where φ(obs) goes
-            (self._e_a, pbar[pre], self._E[2]),
+            act[:n0],  # where φ(obs) goes
+            (self._e_a, pbar[pre], self._E[:, 2]),
             (self._v_b, pbar[post], self._V[0]),
-            (self._e_c, x2[1, pre]),
-            (self._v_c, x2[1, post]),
-            x2[1, net.neuron_offsets[-2] :],  # the output
+            (self._e_c, act[pre]),
+            (self._v_c, act[post]),
+            act[off[-2] :],  # the output
         )
-        self._cslots = [  # per slot: its window row, E row and V row, its block's sum
-            (self.window[0, k], self._E[3 + k], self._V[3 + k], self._block_sums[k // self._block])
+        self._cslots = [  # per slot: its window row, E column and V row, its block's sum
+            (
+                self.window[0, k],
+                self._E[:, 3 + k],
+                self._V[3 + k],
+                self._block_sums[k // self._block],
+            )
             for k in range(m)
         ]
 
-    def _compact_views(self, k: int) -> list:
-        """Per layer, every view a compact-caches step with K = k filled slots needs."""
-        got = self._cviews.get(k)
-        if got is not None:
-            return got
-        off, n0 = self.net.neuron_offsets, self.n_in
-        x2 = self._x2
-        got = []
-        for l in range(1, self.net.n_layers + 1):
-            pr, po = slice(off[l - 1], off[l]), slice(off[l], off[l + 1])
-            g, h = self._g[l - 1][:, : 3 + k], self._h[l - 1]
-            got.append(
-                (
-                    self._eta[pr],
-                    x2[1, pr],  # x
-                    x2[0, pr],  # η∘x
-                    x2[:, pr],  # [η∘x; x]
-                    self._E[: 3 + k, pr].T,  # (n_in, 3 + K)
-                    g,
-                    self._V[: 3 + k, off[l] - n0 : off[l + 1] - n0],  # (3 + K, n_out)
-                    h,
-                    self._eta[po],
-                    h[0],
-                    h[1],
-                    x2[1, po],
-                )
-            )
-        self._cviews[k] = got
-        return got
-
     def _fill_compact_slot(self, k: int) -> None:
-        """Slot k's rows of E and V from its activations."""
+        """Slot k's column of E and row of V from its activations."""
         a = self.window[0, k]
-        np.multiply(self._e_c, a[: self._n_pre], out=self._E[3 + k])
+        np.multiply(self._e_c, a[: self._n_pre], out=self._E[:, 3 + k])
         np.multiply(self._v_c, a[self.n_in :], out=self._V[3 + k])
 
     def _compact_step(self, a0: np.ndarray) -> np.ndarray:
@@ -534,30 +525,19 @@ class WNcHL(PlasticBase):
             post[...] = 0
             pres += [np.zeros(n, self.dtype) for n in self.net.sizes[1:]]
         else:
-            layers = self._cviews.get(self.filled) or self._compact_views(self.filled)
+            sums = 3 + self.filled  # the pre sums in use
             np.matmul(*self._pbar_sum[:2], out=self._pbar_sum[2])
             np.multiply(e_a, pbar_pre, out=e_2)
             np.multiply(v_b, pbar_post, out=v_0)
             quantized = self.activation_dtype != "float"
-            by_rows = self.filled >= COMPACT_ROWS_MIN_K
-            for eta, x, ex, xc, et, g, v, h, eta_post, h0, h1, dst in layers:
-                np.multiply(eta, x, out=ex)
-                if by_rows:
-                    np.matmul(ex, et, out=g[0])
-                    np.matmul(x, et, out=g[1])
-                    np.matmul(g[0], v, out=h0)
-                    np.matmul(g[1], v, out=h1)
-                else:
-                    np.matmul(xc, et, out=g)
-                    np.matmul(g, v, out=h)
-                np.multiply(eta_post, h1, out=h1)
-                z = np.add(h0, h1)
-                pres.append(z)
+            for products, dst in self._products:
+                z = products(sums)
+                pres.append(z.copy())
                 np.tanh(z, out=dst)
                 if quantized:
                     dst[...] = self._act(z)
         # This step enters slot k (the oldest, once the window is full: no longer needed).
-        w_k[...] = self._x2[1]
+        w_k[...] = self._act_row
         np.multiply(e_c, pre, out=e_k)
         np.multiply(v_c, post, out=v_k)
         np.matmul(ones, rows, out=block)

@@ -1,0 +1,126 @@
+"""The compact-caches WNcHL products (wnchl/models/wnchl_products.py): the compiled loops
+and their numpy form give the same bits, which are the sums of the definition; a single
+controller steps alike with and without a compiler."""
+
+from __future__ import annotations
+
+import shutil
+
+import numpy as np
+import pytest
+
+import wnchl
+from wnchl import cbridge
+from wnchl.models import wnchl_products
+from wnchl.models.wnchl_products import LayerProducts
+from wnchl.nets import Net
+
+
+def _layer(n_in: int, n_out: int, width: int, dtype, seed: int):
+    """Views as the controller has them: x and η slices of longer vectors, the pre table
+    a block of rows of a wider one, the post table a block of columns."""
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(-1, 1, n_in + 3).astype(dtype)[2 : 2 + n_in]
+    eta = rng.uniform(-1, 1, n_in + 1).astype(dtype)[1:]
+    et = rng.uniform(-1, 1, (n_in + 5, width)).astype(dtype)[3 : 3 + n_in]
+    v = rng.uniform(-1, 1, (width, n_out + 6)).astype(dtype)[:, 4 : 4 + n_out]
+    eta_post = rng.uniform(-1, 1, n_out).astype(dtype)
+    return x, eta, et, v, eta_post
+
+
+# Widths and row counts below, at and past the unrolled passes' four, with remainders.
+@pytest.mark.parametrize("n_in,n_out,rows", [(1, 1, 1), (3, 2, 4), (5, 7, 6), (28, 256, 100)])
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_compiled_and_numpy_products_give_the_same_bits_and_the_sums(
+    n_in, n_out, rows, dtype
+) -> None:
+    x, eta, et, v, eta_post = _layer(n_in, n_out, rows + 3, dtype, seed=n_in + rows)
+    compiled = LayerProducts(x, eta, et, v, eta_post, np.zeros(n_out, dtype))
+    numpy = LayerProducts(x, eta, et, v, eta_post, np.zeros(n_out, dtype), compiled=False)
+    if shutil.which("cc") or shutil.which("gcc"):
+        assert compiled.compiled
+    assert not numpy.compiled
+    for r in sorted({1, rows}):
+        got, want = compiled(r).copy(), numpy(r).copy()
+        assert got.dtype == dtype and got.tobytes() == want.tobytes(), r
+        # The definition, summed in float64 term by term.
+        x64, e64, v64 = (a.astype(np.float64) for a in (x, et[:, :r], v[:r]))
+        s = [sum(float(eta[i]) * float(x[i]) * e64[i, k] for i in range(n_in)) for k in range(r)]
+        t = [sum(x64[i] * e64[i, k] for i in range(n_in)) for k in range(r)]
+        z = [
+            sum(s[k] * v64[k, j] for k in range(r))
+            + float(eta_post[j]) * sum(t[k] * v64[k, j] for k in range(r))
+            for j in range(n_out)
+        ]
+        tol = 1e-12 if dtype == np.float64 else 1e-4
+        np.testing.assert_allclose(got, z, rtol=tol, atol=tol)
+
+
+def test_the_sums_run_first_term_first() -> None:
+    # A fixed order, not one that changes with the vector width: x = [1e16, 1, -1e16]
+    # with one row of ones sums to ((1e16 + 1) - 1e16) = 0 left to right (1e16 + 1 rounds
+    # to 1e16), and to 1 in any order that adds 1 last.
+    x = np.array([1e16, 1.0, -1e16])
+    eta = np.ones(3)
+    et = np.ones((3, 1))
+    v = np.ones((1, 1))
+    for compiled in (True, False):
+        lp = LayerProducts(x, eta, et, v, np.zeros(1), np.zeros(1), compiled=compiled)
+        assert lp(1)[0] == 0.0
+        assert lp.s[0] == 0.0 and lp.t[0] == 0.0
+
+
+def test_views_that_do_not_chain_are_refused() -> None:
+    x, eta, et, v, eta_post = _layer(4, 3, 5, np.float64, seed=0)
+    with pytest.raises(ValueError, match="do not chain"):
+        LayerProducts(x, eta, et[:3], v, eta_post, np.zeros(3))
+    with pytest.raises(ValueError, match="unit column strides"):
+        LayerProducts(x, eta, et[:, ::2], v[::2], eta_post, np.zeros(3))
+    with pytest.raises(ValueError, match="type"):
+        LayerProducts(x, eta, et, v.astype(np.float32), eta_post, np.zeros(3))
+
+
+@pytest.mark.parametrize("mw", [11, 40])
+def test_a_single_controller_steps_alike_with_and_without_the_compiler(monkeypatch, mw) -> None:
+    rng = np.random.default_rng(mw)
+    sizes = (28, 64, 32, 8)
+    n = Net(sizes).n_neurons
+    rules = rng.uniform(-1, 1, (n, 5)) * [1.0 / mw, 1, 1, 1, 1]
+    policy = wnchl.make_policy("wnchl", sizes, rules, mw=mw)
+    obs = rng.normal(size=(mw + 30, 28))
+
+    def run() -> bytes:
+        ctrl = policy.controller()
+        assert ctrl.form == "compact caches"
+        ctrl.reset()
+        return np.array([ctrl.step(o) for o in obs]).tobytes()
+
+    compiled = run()
+    monkeypatch.setenv("WNCHL_PRODUCTS_KERNEL", "0")
+    assert wnchl_products.load() is None
+    assert run() == compiled
+
+
+def test_a_kernel_that_cannot_be_built_or_loaded_is_a_note_and_numpy(monkeypatch, capsys) -> None:
+    sizes = (4, 6, 2)
+    rules = np.random.default_rng(0).uniform(-0.5, 0.5, (Net(sizes).n_neurons, 5))
+    policy = wnchl.make_policy("wnchl", sizes, rules, mw=12)
+    obs = np.random.default_rng(1).normal(size=(30, 4))
+
+    def run() -> bytes:
+        ctrl = policy.controller()
+        ctrl.reset()
+        return np.array([ctrl.step(o) for o in obs]).tobytes()
+
+    want = run()
+
+    def unwritable(*args, **kwargs):
+        raise PermissionError(13, "Permission denied", "/home/ro/.cache/wnchl")
+
+    monkeypatch.setattr(cbridge, "build", unwritable)
+    wnchl_products._load.cache_clear()
+    try:
+        assert run() == want
+        assert "WNcHL products kernel is not available here" in capsys.readouterr().err
+    finally:
+        wnchl_products._load.cache_clear()

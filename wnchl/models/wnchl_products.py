@@ -1,0 +1,168 @@
+"""The two products of a compact-caches WNcHL layer: compiled C, or numpy with the same bits.
+
+For one layer of a single controller (wnchl/models/wnchl.py, "compact caches"), with x
+the layer's pre activations, ET the pre table (pre neurons x sums' factors, row stride
+``lde``) and V the post table (sums x post neurons, row stride ``ldv``)::
+
+    g = x · ET[:n_in, :rows]        z = g · V[:rows, :n_out]
+
+``wnchl_kernel.c`` takes every sum in one fixed order (first term first, left to right)
+and vectorises across the sums, never along one, so its bits depend on no BLAS kernel or
+vector width; numpy's BLAS took them in the kernel's own order, which changes with the
+CPU (docs/reproducibility.md). The numpy form here adds in the C's order too
+(cumulative sums over the rows of the products, row after row): the same bits, a few
+times slower. It runs without a C compiler, or with ``WNCHL_PRODUCTS_KERNEL=0``.
+
+Why C: at M_w = W/N the two products are a step's work (2·(3 + K) multiply-adds per pre
+and per post neuron), and BLAS's matrix-vector products run them at a fraction of the
+rate the loops here reach, which stream each table once, adding into four partial rows.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+SOURCE = Path(__file__).with_name("wnchl_kernel.c")
+_TYPES = (("double", "f64"), ("float", "f32"))
+_ARGS = (
+    "const {r} *x, const {r} *eta, const {r} *et, uint32_t lde, uint32_t n_in, uint32_t rows, "
+    "const {r} *v, uint32_t ldv, const {r} *eta_post, uint32_t n_out, {r} *s, {r} *t, "
+    "{r} *h1, {r} *z"
+)
+
+
+@cache
+def _load() -> tuple[Any, Any] | None:
+    import cffi
+
+    from wnchl import cbridge
+
+    text = SOURCE.read_text(encoding="utf-8")
+    files = {
+        f"wk_{tag}.c": f"#define WK_REAL {real}\n#define WK_NAME wk_products_{tag}\n" + text
+        for real, tag in _TYPES
+    }
+    cdef = [f"void wk_products_{tag}({_ARGS.format(r=real)});" for real, tag in _TYPES]
+    path = None
+    try:
+        # gcc's default -O2 cost model leaves loops with run-time trip counts scalar; the
+        # dynamic one vectorises them across r and j (no sum reordered), with clones for
+        # AVX2 and AVX-512 where the compiler makes them. Else plain -O2.
+        dynamic = "-fvect-cost-model=dynamic"
+        for extra in ((dynamic, "-DWK_CLONES"), (dynamic,), ()):
+            try:
+                path = cbridge.build(
+                    files,
+                    sorted(files),
+                    kind="shared",
+                    output="libwnchl_products.so",
+                    flags=cbridge.STRICT + cbridge.OPT + extra,
+                )
+                break
+            except cbridge.BuildError:
+                continue
+        if path is None:
+            return None
+        ffi = cffi.FFI()
+        ffi.cdef("\n".join(cdef))
+        return ffi, ffi.dlopen(str(path))
+    except (OSError, cffi.FFIError) as exc:  # an unwritable cache, a library that won't load
+        print(
+            f"note: the WNcHL products kernel is not available here ({exc}); using numpy "
+            "(the same results, slower)",
+            file=sys.stderr,
+        )
+        return None
+
+
+def load() -> tuple[Any, Any] | None:
+    """(ffi, lib) of the compiled products, or None (no compiler, or
+    WNCHL_PRODUCTS_KERNEL=0)."""
+    if os.environ.get("WNCHL_PRODUCTS_KERNEL", "1") == "0":
+        return None
+    return _load()
+
+
+class LayerProducts:
+    """The pre sums ``S = (η∘x) · et``, ``T = x · et`` and ``z = S · v + η_post∘(T · v)``
+    for one layer, over views fixed at construction: ``x``, ``eta`` (n_in,), ``et``
+    (n_in, R) and ``v`` (R, n_out) with unit column strides, ``eta_post`` and ``z``
+    (n_out,) contiguous; the rows in use (at most R) are given per call.
+    ``compiled=False`` runs the numpy form (the reference the C is tested against)."""
+
+    def __init__(
+        self,
+        x: np.ndarray,
+        eta: np.ndarray,
+        et: np.ndarray,
+        v: np.ndarray,
+        eta_post: np.ndarray,
+        z: np.ndarray,
+        *,
+        compiled: bool = True,
+    ) -> None:
+        dt = x.dtype
+        if any(a.dtype != dt for a in (eta, et, v, eta_post, z)):
+            raise ValueError("every array must have x's type")
+        for a in (et, v):
+            if a.ndim != 2 or a.strides[1] != dt.itemsize:
+                raise ValueError("et and v must be 2-D views with unit column strides")
+        if not all(a.ndim == 1 and a.strides[0] == dt.itemsize for a in (x, eta, eta_post, z)):
+            raise ValueError("x, eta, eta_post and z must be contiguous vectors")
+        n_in, r, n_out = et.shape[0], et.shape[1], v.shape[1]
+        if (x.shape[0], eta.shape[0], v.shape[0], eta_post.shape[0], z.shape[0]) != (
+            n_in,
+            n_in,
+            r,
+            n_out,
+            n_out,
+        ):
+            raise ValueError(f"shapes do not chain: x {x.shape}, et {et.shape}, v {v.shape}")
+        self.x, self.eta, self.et, self.v, self.eta_post, self.z = x, eta, et, v, eta_post, z
+        self.s, self.t = np.zeros(r, dtype=dt), np.zeros(r, dtype=dt)
+        self.h1 = np.zeros(n_out, dtype=dt)
+        self._c: Any = None
+        got = load() if compiled else None
+        if got is not None:
+            ffi, lib = got
+            real, tag = _TYPES[0] if dt == np.float64 else _TYPES[1]
+            fn = getattr(lib, f"wk_products_{tag}")
+            # Strided views have no buffer of their own: their first element's address
+            # (the arrays stay alive as attributes of this object and the controller).
+            ptr = lambda a: ffi.cast(f"{real} *", a.ctypes.data)  # noqa: E731
+            n = dt.itemsize
+            self._c = (
+                fn,
+                (ptr(x), ptr(eta), ptr(et), et.strides[0] // n, n_in),
+                (ptr(v), v.strides[0] // n, ptr(eta_post), n_out),
+                (ptr(self.s), ptr(self.t), ptr(self.h1), ptr(z)),
+            )
+
+    @property
+    def compiled(self) -> bool:
+        return self._c is not None
+
+    def __call__(self, rows: int) -> np.ndarray:
+        """The ``z`` buffer, for the first ``rows`` rows of the tables."""
+        z = self.z
+        if self._c is None:
+            et, v = self.et[:, :rows], self.v[:rows]
+            s, t, h1 = self.s[:rows], self.t[:rows], self.h1
+            # A cumulative sum over the rows adds row after row, as the C does (a reduce
+            # may sum pairwise, e.g. when the rows are one column).
+            s[...] = np.cumsum((self.eta * self.x)[:, None] * et, axis=0)[-1]
+            t[...] = np.cumsum(self.x[:, None] * et, axis=0)[-1]
+            z[...] = np.cumsum(s[:, None] * v, axis=0)[-1]
+            h1[...] = np.cumsum(t[:, None] * v, axis=0)[-1]
+            np.multiply(self.eta_post, h1, out=h1)
+            np.add(z, h1, out=z)
+            return z
+        fn, pre, post, bufs = self._c
+        fn(*pre, rows, *post, *bufs)
+        return z
