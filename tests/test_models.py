@@ -86,11 +86,11 @@ def test_wnchl_matches_the_dense_rebuild_for_every_window(mw: int, monkeypatch) 
 
 def test_forms_follow_the_window_length_and_the_cache_memory() -> None:
     ant_high = Net((28, 256, 128, 8))
-    mws = (1, 10, 11, 97, 323, 324, 10000)
+    mws = (1, 10, 11, 97, 2605, 2606, 10000)
     forms = [wnchl_form.choose_form(ant_high, mw, False, 8) for mw in mws]
     assert forms == ["slot caches"] * 2 + ["compact caches"] * 3 + ["window"] * 2
-    assert wnchl_form.compact_cache_bytes(ant_high, 323, 8) <= wnchl_form.COMPACT_CACHE_MAX_BYTES
-    assert wnchl_form.choose_form(ant_high, 600, False, 4) == "compact caches"  # float32
+    assert wnchl_form.compact_cache_bytes(ant_high, 2605, 8) <= wnchl_form.COMPACT_CACHE_MAX_BYTES
+    assert wnchl_form.choose_form(ant_high, 5000, False, 4) == "compact caches"  # float32
     assert wnchl_form.choose_form(ant_high, 97, True, 8) == "window"  # batches
 
 

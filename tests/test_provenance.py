@@ -80,13 +80,13 @@ def test_the_arithmetic_record_names_the_kernels_and_a_changed_one_is_noted_on_r
     assert provenance.arithmetic_change(here, here, "nchl") is None
     assert provenance.arithmetic_change(old, here, "nchl", fixed=True) is None  # integers
     # The same for WNcHL's products, where a training controller's rounding changed:
-    # "2-row" -> "rows": compact caches (11..323 slots on ant-high) from 32 slots, window
-    # sums (bigger windows) from 8; "rows" -> "fixed order": every compact-caches
-    # window, no window sums; slot caches (M_w <= 10) never.
+    # "2-row" -> "rows": compact caches (11..323 slots on ant-high then) from 32 slots,
+    # window sums (bigger windows) from 8; "rows" -> "fixed order": every window the
+    # compact caches take now (11..2605), no window sums; slot caches (M_w <= 10) never.
     ant = (28, 256, 128, 8)
     for then, cases in (
         ("2-row", ((2, False), (10, False), (11, True), (31, True), (32, True), (400, True))),
-        ("rows", ((2, False), (10, False), (11, True), (31, True), (323, True), (400, False))),
+        ("rows", ((2, False), (10, False), (11, True), (31, True), (400, True), (3000, False))),
     ):
         old = {**here, "wnchl_products": then}
         if then == "2-row":

@@ -48,11 +48,12 @@ from wnchl.nets import Net
 # Largest window a single controller evaluates with slot caches (where they and the
 # compact caches cost the same on ant-high: the M_w sweep of bench/bench_scaling.py);
 # larger ones use compact caches while these take at most COMPACT_CACHE_MAX_BYTES (twice
-# the window's memory; M_w <= 323 on ant-high float64, where they were cheaper than
-# window sums at every M_w measured, and dearer at 640: beyond the L2 cache, traffic
-# counts, and the window is half the bytes). Then window sums, as for every batch.
+# the window's memory; M_w <= 2605 on ant-high float64). With their products in C they
+# were 1.6-1.8x cheaper than window sums at every M_w measured past the old 2 MiB cap
+# (400 ... 1000, AVX-512 EPYC, 2026-12-25): each reads as many bytes a step. Then window
+# sums, as for every batch (no memory beyond the window).
 SLOT_CACHE_MAX_MW = 10
-COMPACT_CACHE_MAX_BYTES = 2 << 20
+COMPACT_CACHE_MAX_BYTES = 16 << 20
 # From this many filled slots on, the window sums' skinny products are taken one row at a
 # time: OpenBLAS runs a 2-row product through gemm's small-m path, 2-4x slower than two
 # 1-row ones (10.4 vs 5.0 µs for (2 x 100) · (100 x 256) on an AVX-512 EPYC; ant-high at
