@@ -60,9 +60,17 @@ static const uint32_t nk_none = 0u;
         (void)wnchl_init; /* the export's reset, not needed here */                     \
     } while (0)
 
+/* x86-64: one clone per vector width, picked at load time by the CPU (the update is
+ * elementwise, so every clone gives the same bits; FMA stays off). */
+#if defined(NK_CLONES) && defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+#define NK_TARGETS __attribute__((target_clones("avx512f", "avx2", "default")))
+#else
+#define NK_TARGETS
+#endif
+
 /* w (n_in x n_out, row-major) += ΔW of the layer from neuron pre to pre + n_in + n_out,
  * for this step's activations act (all neurons) and the per-neuron rule columns. */
-void NK_NAME(NK_REAL *w, const NK_REAL *act, const NK_REAL *eta, const NK_REAL *a,
+NK_TARGETS void NK_NAME(NK_REAL *w, const NK_REAL *act, const NK_REAL *eta, const NK_REAL *a,
     const NK_REAL *b, const NK_REAL *c, const NK_REAL *d, uint32_t pre, uint32_t n_in,
     uint32_t n_out)
 {
@@ -75,7 +83,7 @@ void NK_NAME(NK_REAL *w, const NK_REAL *act, const NK_REAL *eta, const NK_REAL *
  * EPYC); the operations, and so the bits, are the same. nchl_update.py appends one
  * NK_LAYER(name, pre, n_in, n_out) line per layer. */
 #define NK_LAYER(name, pre, n_in, n_out)                                                 \
-    void name(NK_REAL *w, const NK_REAL *act, const NK_REAL *eta, const NK_REAL *a,      \
+    NK_TARGETS void name(NK_REAL *w, const NK_REAL *act, const NK_REAL *eta, const NK_REAL *a,      \
         const NK_REAL *b, const NK_REAL *c, const NK_REAL *d)                            \
     {                                                                                    \
         NK_SET_RULES();                                                                  \

@@ -64,10 +64,13 @@ def _load(layers: Layers) -> tuple[Any, Any] | None:
         files[f"nk_{tag}.c"] = "".join(body)
     # The sizes are run-time values in the generic function, and gcc's default -O2 cost
     # model then leaves its row loop scalar; the dynamic one vectorises it across j (no
-    # sum is reordered: the same bits). A compiler without the flag: plain -O2.
+    # sum is reordered: the same bits), with AVX2 and AVX-512 clones where gcc makes them
+    # (ant-high's single step 0.77x, ant-medium's 0.80x on an AVX-512 EPYC, 2026-12-25).
+    # A compiler without the flags: plain -O2.
     path = None
     try:
-        for extra in (("-fvect-cost-model=dynamic",), ()):
+        dynamic = "-fvect-cost-model=dynamic"
+        for extra in ((dynamic, "-DNK_CLONES"), (dynamic,), ()):
             try:
                 path = cbridge.build(
                     files,
