@@ -17,9 +17,9 @@ without ever forming W. Three evaluations of the same sums, chosen by M_w and ba
   with each slot's C factors kept beside the window, ``C∘p^k`` on the pre side and
   ``½C∘q^k`` on the post side, and the A, B, D terms as three extra rows on either side,
   so that a layer is the pre sums ``S = (η∘x)·E``, ``T = x·E`` (every pre sum at once),
-  ``z = S·V + η∘(T·V)`` and the tanh. The two products run in C (wnchl_products.py:
-  each table read once for both rows, every sum in a fixed order, so the bits depend on
-  no BLAS kernel), for twice the window's memory.
+  ``z = S·V + η∘(T·V)`` and the tanh. The two products, ``P̄`` and the block sums run
+  in C (wnchl_products.py: each table read once for both rows, every sum in a fixed
+  order, so the bits depend on no BLAS kernel), for twice the window's memory.
 * **Slot caches** (single controllers with a small window). Each slot's U and V blocks
   (8 columns each) are kept beside the window, filled once when the slot is written, so
   a layer is two matrix-vector products. Four times the arithmetic and ~16x the memory of
@@ -130,7 +130,10 @@ class WNcHL(PlasticBase):
             return
         self._blocks[...] = 0
         for b in range(self._blocks.shape[1]):
-            self._sum_block(b * self._block)
+            if self.form == "compact caches":  # in the order its steps sum them
+                self._book.sum_block(b)
+            else:
+                self._sum_block(b * self._block)
         if self.form == "window":
             self._set_k()
             return
@@ -445,7 +448,7 @@ class WNcHL(PlasticBase):
 
     # --- compact caches (single controller, mid-sized window) -------------------------
     def _init_compact_caches(self) -> None:
-        from wnchl.models.wnchl_products import LayerProducts
+        from wnchl.models.wnchl_products import LayerProducts, StepBook
 
         net, dt, m = self.net, self.dtype, self.mw
         n, n0 = net.n_neurons, net.sizes[0]
@@ -489,24 +492,22 @@ class WNcHL(PlasticBase):
                     act[off[l] : off[l + 1]],  # where this layer's output goes
                 )
             )
-        pbar = self._pbar[0]
-        self._cstep = (
-            act[:n0],  # where φ(obs) goes
-            (self._e_a, pbar[pre], self._E[:, 2]),
-            (self._v_b, pbar[post], self._V[0]),
-            (self._e_c, act[pre]),
-            (self._v_c, act[post]),
-            act[off[-2] :],  # the output
+        # P̄, the block sums and a slot's rows, in fixed orders as the products.
+        self._book = StepBook(
+            act=act,
+            window=self.window[0],
+            blocks=self._blocks[0],
+            pbar=self._pbar[0],
+            E=self._E,
+            V=self._V,
+            e_a=self._e_a,
+            e_c=self._e_c,
+            v_b=self._v_b,
+            v_c=self._v_c,
+            n0=n0,
+            block=self._block,
         )
-        self._cslots = [  # per slot: its window row, E column and V row, its block's sum
-            (
-                self.window[0, k],
-                self._E[:, 3 + k],
-                self._V[3 + k],
-                self._block_sums[k // self._block],
-            )
-            for k in range(m)
-        ]
+        self._cstep = (act[:n0], act[n0:], act[off[-2] :])  # φ(obs), post neurons, output
 
     def _fill_compact_slot(self, k: int) -> None:
         """Slot k's column of E and row of V from its activations."""
@@ -515,21 +516,16 @@ class WNcHL(PlasticBase):
         np.multiply(self._v_c, a[self.n_in :], out=self._V[3 + k])
 
     def _compact_step(self, a0: np.ndarray) -> np.ndarray:
-        a_in, (e_a, pbar_pre, e_2), (v_b, pbar_post, v_0), (e_c, pre), (v_c, post), out = (
-            self._cstep
-        )
+        a_in, post, out = self._cstep
         a_in[...] = a0
         k = self.head
-        w_k, e_k, v_k, (ones, rows, block) = self._cslots[k]
         pres: list[np.ndarray | None] = [None]
         if self.filled == 0:  # no past step: W⁰ = 0
             post[...] = 0
             pres += [np.zeros(n, self.dtype) for n in self.net.sizes[1:]]
         else:
             sums = 3 + self.filled  # the pre sums in use
-            np.matmul(*self._pbar_sum[:2], out=self._pbar_sum[2])
-            np.multiply(e_a, pbar_pre, out=e_2)
-            np.multiply(v_b, pbar_post, out=v_0)
+            self._book.before()
             quantized = self.activation_dtype != "float"
             for products, dst in self._products:
                 z = products(sums)
@@ -538,10 +534,7 @@ class WNcHL(PlasticBase):
                 if quantized:
                     dst[...] = self._act(z)
         # This step enters slot k (the oldest, once the window is full: no longer needed).
-        w_k[...] = self._act_row
-        np.multiply(e_c, pre, out=e_k)
-        np.multiply(v_c, post, out=v_k)
-        np.matmul(ones, rows, out=block)
+        self._book.after(k)
         self._last = k
         self.head = k + 1 if k + 1 < self.mw else 0
         if self.filled < self.mw:

@@ -26,9 +26,20 @@
 /* x86-64: one clone per vector width, picked at load time by the CPU (the bits are the
  * same in every clone: nothing is summed across lanes, and FMA stays off). */
 #if defined(WK_CLONES) && defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
-__attribute__((target_clones("avx512f", "avx2", "default")))
+#define WK_CLONE_ATTR __attribute__((target_clones("avx512f", "avx2", "default")))
+#else
+#define WK_CLONE_ATTR
 #endif
-void WK_NAME(const WK_REAL *restrict x, const WK_REAL *restrict eta, const WK_REAL *restrict et,
+
+/* The names of this build's functions (one build per type). */
+#define WK_CAT2(a, b) a##b
+#define WK_CAT(a, b) WK_CAT2(a, b)
+#define WK_NAME WK_CAT(wk_products_, WK_TAG)
+#define WK_ROWS WK_CAT(wk_rows_, WK_TAG)
+#define WK_BEFORE WK_CAT(wk_before_, WK_TAG)
+#define WK_AFTER WK_CAT(wk_after_, WK_TAG)
+
+WK_CLONE_ATTR void WK_NAME(const WK_REAL *restrict x, const WK_REAL *restrict eta, const WK_REAL *restrict et,
              uint32_t lde, uint32_t n_in, uint32_t rows, const WK_REAL *restrict v, uint32_t ldv,
              const WK_REAL *restrict eta_post, uint32_t n_out, WK_REAL *restrict s,
              WK_REAL *restrict t, WK_REAL *restrict h1, WK_REAL *restrict z)
@@ -109,5 +120,73 @@ void WK_NAME(const WK_REAL *restrict x, const WK_REAL *restrict eta, const WK_RE
     }
     for (j = 0; j < n_out; j++) {
         z[j] = z[j] + eta_post[j] * h1[j];
+    }
+}
+
+/*
+ * A step's bookkeeping around the layers, in the same fixed orders (vectorised across
+ * neurons, never along a sum):
+ *
+ * WK_BEFORE: P̄ = blocks[0] + blocks[1] + ... (the window's column sums, block by block
+ * in order), then the pre table's A∘P̄ column and the post table's ½B∘Q̄ row.
+ * WK_AFTER: slot k takes this step's activations: its window row, its pre-table column
+ * C∘p and post-table row ½C∘q; then its block's sum, rows[0] + rows[1] + ... in order.
+ * WK_ROWS: one block's sum alone (a rebuild from a restored window).
+ */
+WK_CLONE_ATTR void WK_ROWS(const WK_REAL *restrict rows, uint32_t n_rows, uint32_t n,
+                           WK_REAL *restrict out)
+{
+    uint32_t b, g;
+    for (g = 0; g < n; g++) {
+        out[g] = rows[g];
+    }
+    for (b = 1; b < n_rows; b++) {
+        const WK_REAL *restrict row = rows + (size_t)b * n;
+        for (g = 0; g < n; g++) {
+            out[g] += row[g];
+        }
+    }
+}
+
+WK_CLONE_ATTR void WK_BEFORE(const WK_REAL *restrict blocks, uint32_t nb, uint32_t n,
+                             WK_REAL *restrict pbar, WK_REAL *restrict ecol, uint32_t lde,
+                             const WK_REAL *restrict e_a, uint32_t n_pre, WK_REAL *restrict vrow,
+                             const WK_REAL *restrict v_b, uint32_t n0, uint32_t n_post)
+{
+    uint32_t i, j;
+    WK_ROWS(blocks, nb, n, pbar);
+    for (i = 0; i < n_pre; i++) {
+        ecol[(size_t)i * lde] = e_a[i] * pbar[i];
+    }
+    for (j = 0; j < n_post; j++) {
+        vrow[j] = v_b[j] * pbar[n0 + j];
+    }
+}
+
+WK_CLONE_ATTR void WK_AFTER(const WK_REAL *restrict act, uint32_t n, WK_REAL *restrict wrow,
+                            WK_REAL *restrict ecol, uint32_t lde, const WK_REAL *restrict e_c,
+                            uint32_t n_pre, WK_REAL *restrict vrow, const WK_REAL *restrict v_c,
+                            uint32_t n0, uint32_t n_post, WK_REAL *restrict block,
+                            const WK_REAL *rows, uint32_t n_rows)
+{
+    uint32_t g, i, j;
+    for (g = 0; g < n; g++) {
+        wrow[g] = act[g];
+    }
+    for (i = 0; i < n_pre; i++) {
+        ecol[(size_t)i * lde] = e_c[i] * act[i];
+    }
+    for (j = 0; j < n_post; j++) {
+        vrow[j] = v_c[j] * act[n0 + j];
+    }
+    /* rows includes wrow (written above): not restrict. */
+    for (g = 0; g < n; g++) {
+        block[g] = rows[g];
+    }
+    for (i = 1; i < n_rows; i++) {
+        const WK_REAL *row = rows + (size_t)i * n;
+        for (g = 0; g < n; g++) {
+            block[g] += row[g];
+        }
     }
 }

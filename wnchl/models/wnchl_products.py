@@ -36,6 +36,17 @@ _ARGS = (
     "{r} *h1, {r} *z"
 )
 
+_ROWS = "const {r} *rows, uint32_t n_rows, uint32_t n, {r} *out"
+_BEFORE = (
+    "const {r} *blocks, uint32_t nb, uint32_t n, {r} *pbar, {r} *ecol, uint32_t lde, "
+    "const {r} *e_a, uint32_t n_pre, {r} *vrow, const {r} *v_b, uint32_t n0, uint32_t n_post"
+)
+_AFTER = (
+    "const {r} *act, uint32_t n, {r} *wrow, {r} *ecol, uint32_t lde, const {r} *e_c, "
+    "uint32_t n_pre, {r} *vrow, const {r} *v_c, uint32_t n0, uint32_t n_post, {r} *block, "
+    "const {r} *rows, uint32_t n_rows"
+)
+
 
 @cache
 def _load() -> tuple[Any, Any] | None:
@@ -45,10 +56,15 @@ def _load() -> tuple[Any, Any] | None:
 
     text = SOURCE.read_text(encoding="utf-8")
     files = {
-        f"wk_{tag}.c": f"#define WK_REAL {real}\n#define WK_NAME wk_products_{tag}\n" + text
+        f"wk_{tag}.c": f"#define WK_REAL {real}\n#define WK_TAG {tag}\n" + text
         for real, tag in _TYPES
     }
-    cdef = [f"void wk_products_{tag}({_ARGS.format(r=real)});" for real, tag in _TYPES]
+    cdef = []
+    for real, tag in _TYPES:
+        cdef.append(f"void wk_products_{tag}({_ARGS.format(r=real)});")
+        cdef.append(f"void wk_rows_{tag}({_ROWS.format(r=real)});")
+        cdef.append(f"void wk_before_{tag}({_BEFORE.format(r=real)});")
+        cdef.append(f"void wk_after_{tag}({_AFTER.format(r=real)});")
     path = None
     try:
         # gcc's default -O2 cost model leaves loops with run-time trip counts scalar; the
@@ -166,3 +182,108 @@ class LayerProducts:
         fn, pre, post, bufs = self._c
         fn(*pre, rows, *post, *bufs)
         return z
+
+
+def _row_sum(rows: np.ndarray, out: np.ndarray) -> None:
+    """out = rows[0] + rows[1] + ... in order (the C's WK_ROWS)."""
+    if rows.shape[0] == 1:
+        out[...] = rows[0]
+    else:
+        out[...] = np.cumsum(rows, axis=0)[-1]
+
+
+class StepBook:
+    """A compact-caches step's bookkeeping around its layers, in fixed orders (C, or numpy
+    with the same bits): :meth:`before` forms P̄ from the block sums and the tables' A∘P̄
+    column and ½B∘Q̄ row; :meth:`after` writes slot k (window row, C∘p column, ½C∘q row)
+    and re-sums its block; :meth:`sum_block` re-sums one block (a rebuild).
+
+    ``window`` (M, N), ``blocks`` (nb, N) and ``E`` (n_pre, L), ``V`` (L, n_post) are the
+    controller's C-contiguous arrays; ``act`` (N,) its activations row; blocks are
+    ``block`` consecutive slots."""
+
+    def __init__(
+        self,
+        *,
+        act: np.ndarray,
+        window: np.ndarray,
+        blocks: np.ndarray,
+        pbar: np.ndarray,
+        E: np.ndarray,
+        V: np.ndarray,
+        e_a: np.ndarray,
+        e_c: np.ndarray,
+        v_b: np.ndarray,
+        v_c: np.ndarray,
+        n0: int,
+        block: int,
+        compiled: bool = True,
+    ) -> None:
+        arrays = (act, window, blocks, pbar, E, V, e_a, e_c, v_b, v_c)
+        dt = act.dtype
+        if any(a.dtype != dt or not a.flags.c_contiguous for a in arrays):
+            raise ValueError("every array must be C-contiguous, of act's type")
+        self.act, self.window, self.blocks, self.pbar = act, window, blocks, pbar
+        self.E, self.V, self.e_a, self.e_c, self.v_b, self.v_c = E, V, e_a, e_c, v_b, v_c
+        self.n0, self.block = n0, block
+        self.n_pre, self.n_post = E.shape[0], V.shape[1]
+        m, n = window.shape
+        self._c: Any = None
+        got = load() if compiled else None
+        if got is None:
+            return
+        ffi, lib = got
+        real, tag = _TYPES[0] if dt == np.float64 else _TYPES[1]
+        ptr = lambda a: ffi.cast(f"{real} *", a.ctypes.data)  # noqa: E731
+        lde = E.shape[1]
+        before = (
+            getattr(lib, f"wk_before_{tag}"),
+            (ptr(blocks), blocks.shape[0], n, ptr(pbar), ptr(E[:, 2]), lde, ptr(e_a)),
+            (self.n_pre, ptr(V[0]), ptr(v_b), n0, self.n_post),
+        )
+        after = getattr(lib, f"wk_after_{tag}")
+        slots = []
+        for k in range(m):
+            lo = k - k % block
+            slots.append(
+                (
+                    (ptr(act), n, ptr(window[k]), ptr(E[:, 3 + k]), lde, ptr(e_c), self.n_pre),
+                    (ptr(V[3 + k]), ptr(v_c), n0, self.n_post, ptr(blocks[k // block])),
+                    (ptr(window[lo]), min(block, m - lo)),
+                )
+            )
+        rows = getattr(lib, f"wk_rows_{tag}")
+        self._c = (before, after, slots, rows, ptr)
+
+    @property
+    def compiled(self) -> bool:
+        return self._c is not None
+
+    def before(self) -> None:
+        if self._c is None:
+            _row_sum(self.blocks, self.pbar)
+            np.multiply(self.e_a, self.pbar[: self.n_pre], out=self.E[:, 2])
+            np.multiply(self.v_b, self.pbar[self.n0 :], out=self.V[0])
+            return
+        fn, a, b = self._c[0]
+        fn(*a, *b)
+
+    def after(self, k: int) -> None:
+        if self._c is None:
+            act = self.act
+            self.window[k] = act
+            np.multiply(self.e_c, act[: self.n_pre], out=self.E[:, 3 + k])
+            np.multiply(self.v_c, act[self.n0 :], out=self.V[3 + k])
+            self.sum_block(k // self.block)
+            return
+        a, b, c = self._c[2][k]
+        self._c[1](*a, *b, *c)
+
+    def sum_block(self, b: int) -> None:
+        lo = b * self.block
+        rows = self.window[lo : lo + self.block]
+        if self._c is None:
+            _row_sum(rows, self.blocks[b])
+            return
+        ptr = self._c[4]
+        self._c[3](ptr(rows), rows.shape[0], rows.shape[1], ptr(self.blocks[b]))
