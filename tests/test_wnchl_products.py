@@ -4,7 +4,12 @@ controller steps alike with and without a compiler."""
 
 from __future__ import annotations
 
+import os
+import platform
 import shutil
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -124,3 +129,31 @@ def test_a_kernel_that_cannot_be_built_or_loaded_is_a_note_and_numpy(monkeypatch
         assert "WNcHL products kernel is not available here" in capsys.readouterr().err
     finally:
         wnchl_products._load.cache_clear()
+
+
+@pytest.mark.skipif(platform.machine() != "x86_64", reason="OpenBLAS x86 core names")
+def test_the_compact_caches_step_does_not_follow_the_blas_kernel() -> None:
+    # Two OpenBLAS kernels round x @ A differently (tests/test_provenance.py); a compact-
+    # caches controller steps to the same bits under both, the window sums do not.
+    code = (
+        "import sys, numpy as np, wnchl\n"
+        "from wnchl.nets import Net; import wnchl.models.wnchl as f\n"
+        "if sys.argv[1] == 'window': f.COMPACT_CACHE_MAX_BYTES = 0\n"
+        "s = (28, 256, 128, 8); r = np.random.default_rng(0)\n"
+        "rules = r.uniform(-1, 1, (Net(s).n_neurons, 5)) * [0.02, 1, 1, 1, 1]\n"
+        "c = wnchl.make_policy('wnchl', s, rules, mw=40).controller(); c.reset()\n"
+        "assert c.form == ('window' if sys.argv[1] == 'window' else 'compact caches')\n"
+        "print(np.array([c.step(o) for o in r.normal(size=(60, 28))]).tobytes().hex())\n"
+    )
+
+    def run(core: str, form: str) -> str:
+        env = {**os.environ, "OPENBLAS_CORETYPE": core, "OPENBLAS_NUM_THREADS": "1"}
+        out = subprocess.run(
+            [sys.executable, "-c", code, form], env=env, capture_output=True, text=True
+        )
+        assert out.returncode == 0, out.stderr
+        return out.stdout
+
+    assert run("Nehalem", "compact") == run("SandyBridge", "compact")
+    if "avx" in Path("/proc/cpuinfo").read_text():  # else OpenBLAS falls back to Nehalem
+        assert run("Nehalem", "window") != run("SandyBridge", "window")
