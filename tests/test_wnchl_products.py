@@ -157,3 +157,91 @@ def test_the_compact_caches_step_does_not_follow_the_blas_kernel() -> None:
     assert run("Nehalem", "compact") == run("SandyBridge", "compact")
     if "avx" in Path("/proc/cpuinfo").read_text():  # else OpenBLAS falls back to Nehalem
         assert run("Nehalem", "window") != run("SandyBridge", "window")
+
+
+_DRIVER = r"""
+#include <stdio.h>
+#include <stdlib.h>
+#include <stdint.h>
+void wk_products_f64(const double *x, const double *eta, const double *et, uint32_t lde,
+    uint32_t n_in, uint32_t rows, const double *v, uint32_t ldv, const double *eta_post,
+    uint32_t n_out, double *s, double *t, double *h1, double *z);
+void wk_rows_f64(const double *rows, uint32_t n_rows, uint32_t n, double *out);
+void wk_after_f64(const double *act, uint32_t n, double *wrow, double *ecol, uint32_t lde,
+    const double *e_c, uint32_t n_pre, double *vrow, const double *v_c, uint32_t n0,
+    uint32_t n_post, double *block, const double *rows, uint32_t n_rows);
+static double u(void) { return (double)rand() / RAND_MAX - 0.5; }
+/* Exactly-sized heap blocks, so that any read or write past a table's end is caught. */
+static double *fill(size_t n) {
+    double *a = malloc(n * sizeof *a);
+    for (size_t i = 0; i < n; i++) a[i] = u();
+    return a;
+}
+int main(void) {
+    const uint32_t shapes[][3] = {{1, 1, 1}, {3, 2, 4}, {5, 7, 6}, {9, 13, 11}, {4, 4, 8}};
+    for (unsigned c = 0; c < sizeof shapes / sizeof shapes[0]; c++) {
+        const uint32_t n_in = shapes[c][0], n_out = shapes[c][1], rows = shapes[c][2];
+        double *x = fill(n_in), *eta = fill(n_in), *et = fill((size_t)n_in * rows);
+        double *v = fill((size_t)rows * n_out), *ep = fill(n_out);
+        double *s = fill(rows), *t = fill(rows), *h1 = fill(n_out), *z = fill(n_out);
+        wk_products_f64(x, eta, et, rows, n_in, rows, v, n_out, ep, n_out, s, t, h1, z);
+        for (uint32_t j = 0; j < n_out; j++) {   /* the definition, in the same order */
+            double h0 = 0, hh = 0;
+            for (uint32_t r = 0; r < rows; r++) {
+                double sr = eta[0] * x[0] * et[r], tr = x[0] * et[r];
+                for (uint32_t i = 1; i < n_in; i++) {
+                    sr += (eta[i] * x[i]) * et[(size_t)i * rows + r];
+                    tr += x[i] * et[(size_t)i * rows + r];
+                }
+                h0 = r ? h0 + sr * v[(size_t)r * n_out + j] : sr * v[j];
+                hh = r ? hh + tr * v[(size_t)r * n_out + j] : tr * v[j];
+            }
+            if (z[j] != h0 + ep[j] * hh) { printf("mismatch %u %u\n", c, j); return 1; }
+        }
+        /* A slot's bookkeeping: the last of 3 rows of a block written, the block re-summed. */
+        const uint32_t n = n_in + n_out;
+        double *act = fill(n), *win = fill(3 * (size_t)n), *block = fill(n), *sum = fill(n);
+        double *ecol = fill((size_t)n_in * rows), *vrow = fill(n_out);
+        double *ec = fill(n_in), *vc = fill(n_out);
+        wk_after_f64(act, n, win + 2 * (size_t)n, ecol + (rows - 1), rows, ec, n_in, vrow, vc,
+            n_in, n_out, block, win, 3);
+        wk_rows_f64(win, 3, n, sum);
+        for (uint32_t i = 0; i < n_in; i++)
+            if (ecol[(size_t)i * rows + rows - 1] != ec[i] * act[i]) return 2;
+        for (uint32_t j = 0; j < n_out; j++)
+            if (vrow[j] != vc[j] * act[n_in + j] || win[2 * (size_t)n + n_in + j] != act[n_in + j])
+                return 3;
+        for (uint32_t g = 0; g < n; g++)
+            if (block[g] != sum[g] || block[g] != (win[g] + win[n + g]) + act[g]) {
+                printf("block %u\n", g);
+                return 1;
+            }
+        free(x); free(eta); free(et); free(v); free(ep); free(s); free(t); free(h1); free(z);
+        free(act); free(win); free(block); free(sum); free(ecol); free(vrow); free(ec); free(vc);
+    }
+    puts("ok");
+    return 0;
+}
+"""
+
+
+def test_the_kernel_is_clean_under_the_sanitizers() -> None:
+    # The products' loops (their unrolled passes and remainders) and the slot bookkeeping
+    # against the definition, under address and undefined-behaviour sanitizers.
+    try:
+        cbridge.build(
+            {"t.c": "int main(void){return 0;}\n"},
+            ["t.c"],
+            kind="exe",
+            output="t",
+            flags=cbridge.SANITIZE,
+        )
+    except cbridge.BuildError:
+        pytest.skip("the C compiler has no -fsanitize=address,undefined runtime")
+    text = wnchl_products.SOURCE.read_text(encoding="utf-8")
+    files = {"k.c": "#define WK_REAL double\n#define WK_TAG f64\n" + text, "d.c": _DRIVER}
+    exe = cbridge.build(
+        files, ["k.c", "d.c"], kind="exe", output="wk", flags=cbridge.SANITIZE + cbridge.STRICT
+    )
+    out = subprocess.run([str(exe)], capture_output=True, text=True)
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stdout + out.stderr

@@ -163,7 +163,7 @@ WK_CLONE_ATTR void WK_BEFORE(const WK_REAL *restrict blocks, uint32_t nb, uint32
     }
 }
 
-WK_CLONE_ATTR void WK_AFTER(const WK_REAL *restrict act, uint32_t n, WK_REAL *restrict wrow,
+WK_CLONE_ATTR void WK_AFTER(const WK_REAL *restrict act, uint32_t n, WK_REAL *wrow,
                             WK_REAL *restrict ecol, uint32_t lde, const WK_REAL *restrict e_c,
                             uint32_t n_pre, WK_REAL *restrict vrow, const WK_REAL *restrict v_c,
                             uint32_t n0, uint32_t n_post, WK_REAL *restrict block,
@@ -179,7 +179,7 @@ WK_CLONE_ATTR void WK_AFTER(const WK_REAL *restrict act, uint32_t n, WK_REAL *re
     for (j = 0; j < n_post; j++) {
         vrow[j] = v_c[j] * act[n0 + j];
     }
-    /* rows includes wrow (written above): not restrict. */
+    /* rows includes wrow (written above): neither is restrict. */
     for (g = 0; g < n; g++) {
         block[g] = rows[g];
     }
