@@ -62,17 +62,40 @@ def test_compiled_and_numpy_products_give_the_same_bits_and_the_sums(
 
 
 def test_the_sums_run_first_term_first() -> None:
-    # A fixed order, not one that changes with the vector width: x = [1e16, 1, -1e16]
-    # with one row of ones sums to ((1e16 + 1) - 1e16) = 0 left to right (1e16 + 1 rounds
-    # to 1e16), and to 1 in any order that adds 1 last.
-    x = np.array([1e16, 1.0, -1e16])
-    eta = np.ones(3)
-    et = np.ones((3, 1))
-    v = np.ones((1, 1))
-    for compiled in (True, False):
-        lp = LayerProducts(x, eta, et, v, np.zeros(1), np.zeros(1), compiled=compiled)
-        assert lp(1)[0] == 0.0
-        assert lp.s[0] == 0.0 and lp.t[0] == 0.0
+    # A fixed order, not one that changes with the vector width or the unrolled passes:
+    # 1e16 at term i, 1 at i + 1 and -1e16 at i + d sum to 0 left to right (1e16 + 1
+    # rounds to 1e16), and to 1 in any order that cancels the big terms first, as lanes
+    # of width d or a pairwise tree would. Every position i, d = 2, 4, 8, on both sides.
+    n = 19
+    for d in (2, 4, 8):
+        for i in range(n - d):
+            terms = np.zeros(n)
+            terms[[i, i + 1, i + d]] = [1e16, 1.0, -1e16]
+            for compiled in (True, False):
+                # the pre sums: over 19 pre neurons, one row of factors
+                pre = LayerProducts(
+                    terms,
+                    np.ones(n),
+                    np.ones((n, 1)),
+                    np.ones((1, 1)),
+                    np.zeros(1),
+                    np.zeros(1),
+                    compiled=compiled,
+                )
+                assert pre(1)[0] == 0.0 and pre.s[0] == 0.0 and pre.t[0] == 0.0, (d, i)
+                # the post sums: one pre neuron, 19 rows
+                post = LayerProducts(
+                    np.ones(1),
+                    np.ones(1),
+                    terms[None, :],
+                    np.ones((n, 3)),
+                    np.ones(3),
+                    np.zeros(3),
+                    compiled=compiled,
+                )
+                assert np.all(post(n) == 0.0), (d, i, compiled)
+    with pytest.raises(ValueError, match="rows must be in"):
+        post(n + 1)
 
 
 def test_views_that_do_not_chain_are_refused() -> None:
@@ -154,6 +177,10 @@ def test_the_compact_caches_step_does_not_follow_the_blas_kernel() -> None:
         assert out.returncode == 0, out.stderr
         return out.stdout
 
+    from wnchl import provenance
+
+    if not any("openblas" in b for b in provenance.arithmetic()["blas"]):
+        pytest.skip("numpy is not linked to OpenBLAS here")
     assert run("Nehalem", "compact") == run("SandyBridge", "compact")
     if "avx" in Path("/proc/cpuinfo").read_text():  # else OpenBLAS falls back to Nehalem
         assert run("Nehalem", "window") != run("SandyBridge", "window")
@@ -167,6 +194,9 @@ void wk_products_f64(const double *x, const double *eta, const double *et, uint3
     uint32_t n_in, uint32_t rows, const double *v, uint32_t ldv, const double *eta_post,
     uint32_t n_out, double *s, double *t, double *h1, double *z);
 void wk_rows_f64(const double *rows, uint32_t n_rows, uint32_t n, double *out);
+void wk_before_f64(const double *blocks, uint32_t nb, uint32_t n, double *pbar, double *ecol,
+    uint32_t lde, const double *e_a, uint32_t n_pre, double *vrow, const double *v_b,
+    uint32_t n0, uint32_t n_post);
 void wk_after_f64(const double *act, uint32_t n, double *wrow, double *ecol, uint32_t lde,
     const double *e_c, uint32_t n_pre, double *vrow, const double *v_c, uint32_t n0,
     uint32_t n_post, double *block, const double *rows, uint32_t n_rows);
@@ -181,20 +211,22 @@ int main(void) {
     const uint32_t shapes[][3] = {{1, 1, 1}, {3, 2, 4}, {5, 7, 6}, {9, 13, 11}, {4, 4, 8}};
     for (unsigned c = 0; c < sizeof shapes / sizeof shapes[0]; c++) {
         const uint32_t n_in = shapes[c][0], n_out = shapes[c][1], rows = shapes[c][2];
-        double *x = fill(n_in), *eta = fill(n_in), *et = fill((size_t)n_in * rows);
-        double *v = fill((size_t)rows * n_out), *ep = fill(n_out);
+        /* Row strides wider than the rows in use, as the controller's tables have. */
+        const uint32_t lde = rows + 3, ldv = n_out + 2;
+        double *x = fill(n_in), *eta = fill(n_in), *et = fill((size_t)(n_in - 1) * lde + rows);
+        double *v = fill((size_t)(rows - 1) * ldv + n_out), *ep = fill(n_out);
         double *s = fill(rows), *t = fill(rows), *h1 = fill(n_out), *z = fill(n_out);
-        wk_products_f64(x, eta, et, rows, n_in, rows, v, n_out, ep, n_out, s, t, h1, z);
+        wk_products_f64(x, eta, et, lde, n_in, rows, v, ldv, ep, n_out, s, t, h1, z);
         for (uint32_t j = 0; j < n_out; j++) {   /* the definition, in the same order */
             double h0 = 0, hh = 0;
             for (uint32_t r = 0; r < rows; r++) {
                 double sr = eta[0] * x[0] * et[r], tr = x[0] * et[r];
                 for (uint32_t i = 1; i < n_in; i++) {
-                    sr += (eta[i] * x[i]) * et[(size_t)i * rows + r];
-                    tr += x[i] * et[(size_t)i * rows + r];
+                    sr += (eta[i] * x[i]) * et[(size_t)i * lde + r];
+                    tr += x[i] * et[(size_t)i * lde + r];
                 }
-                h0 = r ? h0 + sr * v[(size_t)r * n_out + j] : sr * v[j];
-                hh = r ? hh + tr * v[(size_t)r * n_out + j] : tr * v[j];
+                h0 = r ? h0 + sr * v[(size_t)r * ldv + j] : sr * v[j];
+                hh = r ? hh + tr * v[(size_t)r * ldv + j] : tr * v[j];
             }
             if (z[j] != h0 + ep[j] * hh) { printf("mismatch %u %u\n", c, j); return 1; }
         }
@@ -206,6 +238,17 @@ int main(void) {
         wk_after_f64(act, n, win + 2 * (size_t)n, ecol + (rows - 1), rows, ec, n_in, vrow, vc,
             n_in, n_out, block, win, 3);
         wk_rows_f64(win, 3, n, sum);
+        /* P̄ from 3 block sums, the A∘P̄ column (stride lde) and the ½B∘Q̄ row. */
+        double *pbar = fill(n), *tab = fill((size_t)(n_in - 1) * lde + 1), *row0 = fill(n_out);
+        double *ea = fill(n_in), *vb = fill(n_out);
+        wk_before_f64(win, 3, n, pbar, tab, lde, ea, n_in, row0, vb, n_in, n_out);
+        for (uint32_t g = 0; g < n; g++)
+            if (pbar[g] != (win[g] + win[n + g]) + win[2 * (size_t)n + g]) return 4;
+        for (uint32_t i = 0; i < n_in; i++)
+            if (tab[(size_t)i * lde] != ea[i] * pbar[i]) return 5;
+        for (uint32_t j = 0; j < n_out; j++)
+            if (row0[j] != vb[j] * pbar[n_in + j]) return 6;
+        free(pbar); free(tab); free(row0); free(ea); free(vb);
         for (uint32_t i = 0; i < n_in; i++)
             if (ecol[(size_t)i * rows + rows - 1] != ec[i] * act[i]) return 2;
         for (uint32_t j = 0; j < n_out; j++)

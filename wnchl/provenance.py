@@ -101,8 +101,10 @@ def _cpu_model() -> str:
 NCHL_UPDATE = "synapse loop"
 # How WNcHL takes its skinny products (wnchl/models/wnchl.py): "2-row" until 2026-12-24,
 # "rows" (one row at a time: window sums from WINDOW_ROWS_MIN_K slots, compact caches from
-# 32) until 2026-12-25, then "fixed order" (compact caches: wnchl_products.py's loops, each
-# sum in one order whatever the CPU; window sums as "rows").
+# 32) until 2026-12-25, then "fixed order" (compact caches up to 16 MiB: wnchl_products.py's
+# loops, P̄ and the block sums included, each sum in one order whatever the CPU; window
+# sums as "rows"). Two commits of that day carried the name before the step was final
+# (8ce1307, 7497d6d); no WNcHL run was started on them.
 WNCHL_PRODUCTS = "fixed order"
 
 
@@ -153,6 +155,10 @@ def _wnchl_rounding(products: str, form: str, mw: int) -> str:
     return "slot caches"  # never changed
 
 
+# Training controllers are single and float64 (what choose_form is asked below); a batched
+# or float32 training controller would need its own form here. The form of a run begun
+# under an older version is taken with today's caps: every older version rounds
+# differently from "fixed order" wherever the compact caches run now, so the answer holds.
 def _wnchl_products_change_bits(
     then: str, now: str, sizes: tuple[int, ...] | None, mw: int | None
 ) -> bool:

@@ -37,7 +37,8 @@ STUDY+=(--progress lines)
 "${STUDY[@]}" --stage confirm --arms es1-reeval-mean
 
 # 3b. The screen's arms, 2 seeds each at 10k: all done but es1-raw (the paper's ES1 on
-#    raw observations, the tanh-against-raw comparison for ES1; ~2 x 12 min), which can
+#    raw observations, the tanh-against-raw comparison for ES1; ~2 x 12 min on the
+#    AVX-512 host of 2026-12-24), which can
 #    change the screen's two best, so it comes before their confirm.
 "${STUDY[@]}" --stage screen
 

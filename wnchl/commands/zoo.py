@@ -114,7 +114,7 @@ def _add_train_run(args: argparse.Namespace, run: Path) -> int:
     if start:
         kept = run / START  # the run's own copy, else the file its config names
         try:  # the start's own search, when its file says how long it took
-            where = kept if kept.exists() else zoo.policy_file(start)
+            where = kept if kept.exists() else zoo.policy_file(start, note=False)
             before = int(wnchl.load_policy(where).meta["evaluations"])
         except (WnchlError, KeyError, TypeError, ValueError):
             print(f"note: the start {start} records no evaluations here; counting this run's only")

@@ -49,9 +49,9 @@ from wnchl.nets import Net
 # compact caches cost the same on ant-high: the M_w sweep of bench/bench_scaling.py);
 # larger ones use compact caches while these take at most COMPACT_CACHE_MAX_BYTES (twice
 # the window's memory; M_w <= 2605 on ant-high float64). With their products in C they
-# were 1.6-1.8x cheaper than window sums at every M_w measured past the old 2 MiB cap
-# (400 ... 1000, AVX-512 EPYC, 2026-12-25): each reads as many bytes a step. Then window
-# sums, as for every batch (no memory beyond the window).
+# were 1.6-1.9x cheaper than window sums at every M_w measured past the old 2 MiB cap
+# (400 ... 1000, AVX-512 EPYC, 2026-12-25; not measured beyond 1000): each reads as many
+# bytes a step. Then window sums, as for every batch (no memory beyond the window).
 SLOT_CACHE_MAX_MW = 10
 COMPACT_CACHE_MAX_BYTES = 16 << 20
 # From this many filled slots on, the window sums' skinny products are taken one row at a
@@ -227,7 +227,8 @@ class WNcHL(PlasticBase):
         self._pbar_sum = (ones[:nb], m0(self._blocks), m0(self._pbar))
 
     def _sum_block(self, k: int) -> None:
-        """Re-sum the block of slot k."""
+        """Re-sum the block of slot k (window sums; the compact caches sum theirs in C)."""
+        assert self.form == "window"
         ones, rows, out = self._block_sums[k // self._block]
         np.matmul(ones, rows, out=out)
 

@@ -124,6 +124,8 @@ class LayerProducts:
         compiled: bool = True,
     ) -> None:
         dt = x.dtype
+        if dt not in (np.float64, np.float32):
+            raise ValueError(f"float64 or float32 only, got {dt}")
         if any(a.dtype != dt for a in (eta, et, v, eta_post, z)):
             raise ValueError("every array must have x's type")
         for a in (et, v):
@@ -141,6 +143,7 @@ class LayerProducts:
         ):
             raise ValueError(f"shapes do not chain: x {x.shape}, et {et.shape}, v {v.shape}")
         self.x, self.eta, self.et, self.v, self.eta_post, self.z = x, eta, et, v, eta_post, z
+        self.max_rows = r
         self.s, self.t = np.zeros(r, dtype=dt), np.zeros(r, dtype=dt)
         self.h1 = np.zeros(n_out, dtype=dt)
         self._c: Any = None
@@ -166,6 +169,8 @@ class LayerProducts:
 
     def __call__(self, rows: int) -> np.ndarray:
         """The ``z`` buffer, for the first ``rows`` rows of the tables."""
+        if not 0 < rows <= self.max_rows:  # the C would read and write past its buffers
+            raise ValueError(f"rows must be in 1..{self.max_rows}, got {rows}")
         z = self.z
         if self._c is None:
             et, v = self.et[:, :rows], self.v[:rows]
@@ -221,13 +226,26 @@ class StepBook:
     ) -> None:
         arrays = (act, window, blocks, pbar, E, V, e_a, e_c, v_b, v_c)
         dt = act.dtype
+        if dt not in (np.float64, np.float32):
+            raise ValueError(f"float64 or float32 only, got {dt}")
         if any(a.dtype != dt or not a.flags.c_contiguous for a in arrays):
             raise ValueError("every array must be C-contiguous, of act's type")
+        m, n = window.shape
+        n_pre, n_post = E.shape[0], V.shape[1]
+        if not (
+            act.shape == pbar.shape == (n,)
+            and blocks.shape == (-(-m // block), n)
+            and E.shape[1] == V.shape[0] >= 3 + m
+            and e_a.shape == e_c.shape == (n_pre,)
+            and v_b.shape == v_c.shape == (n_post,)
+            and n_pre <= n
+            and n0 + n_post == n
+        ):
+            raise ValueError("StepBook: the arrays' shapes do not fit one controller")
         self.act, self.window, self.blocks, self.pbar = act, window, blocks, pbar
         self.E, self.V, self.e_a, self.e_c, self.v_b, self.v_c = E, V, e_a, e_c, v_b, v_c
         self.n0, self.block = n0, block
-        self.n_pre, self.n_post = E.shape[0], V.shape[1]
-        m, n = window.shape
+        self.n_pre, self.n_post = n_pre, n_post
         self._c: Any = None
         got = load() if compiled else None
         if got is None:

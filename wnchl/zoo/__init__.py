@@ -81,14 +81,15 @@ def resolve(spec: str) -> str:
     return spec
 
 
-def policy_file(spec: str) -> Path:
-    """A POLICY argument's file: a policy file, a run directory's best.policy, or zoo:NAME."""
+def policy_file(spec: str, *, note: bool = True) -> Path:
+    """A POLICY argument's file: a policy file, a run directory's best.policy, or zoo:NAME.
+    ``note``: say so on stderr when the directory's held-out tests picked another file."""
     from wnchl.heldout import BEST_TESTED
 
     path = Path(resolve(spec))
     if path.is_dir():
         if (path / "best.policy").exists():
-            if (path / BEST_TESTED).exists():  # a tested run: the pick a user likely wants
+            if note and (path / BEST_TESTED).exists():  # the pick a user likely wants
                 print(
                     f"note: {path} takes its best.policy (the best training episode); "
                     f"the held-out tests picked {path / BEST_TESTED}",
