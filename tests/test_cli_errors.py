@@ -261,3 +261,30 @@ def test_eval_says_which_task_options_it_uses_and_takes_others(tmp_path: Path, c
     cap = capsys.readouterr()
     assert json.loads(cap.out)["task_kwargs"] == {"steps": 5}
     assert "task options: steps=5\n" in cap.err  # the JSON alone on stdout
+
+
+def test_a_ctrl_c_python_swallows_is_delivered_again() -> None:
+    # A KeyboardInterrupt raised inside a weakref callback (as a Ctrl-C landing in
+    # importlib's module-lock callback) is printed and dropped by Python; main() sends
+    # the signal again, so the command still stops with exit 130 and one line.
+    code = (
+        "import signal, sys, time, weakref\n"
+        "signal.signal(signal.SIGINT, signal.default_int_handler)\n"
+        "import wnchl.cli as cli\n"
+        "class O: pass\n"
+        "held = [O()]\n"
+        "def cb(_): raise KeyboardInterrupt\n"
+        "ref = weakref.ref(held[0], cb)\n"
+        "run = cli._run\n"
+        "def slow(argv, name):\n"
+        "    held.clear()  # the callback's KeyboardInterrupt is unraisable here\n"
+        "    time.sleep(2)\n"
+        "    return run(argv, name)\n"
+        "cli._run = slow\n"
+        "sys.exit(cli.main(['zoo']))\n"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", code], env=ENV, capture_output=True, text=True, timeout=60
+    )
+    assert proc.returncode == 130, proc.stderr
+    assert proc.stderr == "wnchl: interrupted\n", proc.stderr

@@ -12,6 +12,9 @@ import importlib
 import os
 import signal
 import sys
+import threading
+from collections.abc import Callable
+from typing import Any
 
 from wnchl.errors import WnchlError
 
@@ -74,6 +77,27 @@ def _on_sigterm(signum: int, frame: object) -> None:
     raise Terminated
 
 
+def _redeliver(default: Callable[[Any], object]) -> Callable[[Any], object]:
+    """An unraisable hook for main(): Python swallows an exception raised where it cannot
+    propagate, as a Ctrl-C (or SIGTERM's stop) that lands in a weakref callback while a
+    module imports ("Exception ignored in ... _get_module_lock"). Such a stop is sent
+    again a moment later from another thread (sent from here, its handler would raise
+    inside this hook, and be swallowed again), so it lands at an ordinary line of the
+    main thread; anything else goes to Python's own hook."""
+
+    def hook(unraisable: Any) -> None:
+        exc = unraisable.exc_value
+        if not isinstance(exc, KeyboardInterrupt):
+            default(unraisable)
+            return
+        signum = signal.SIGTERM if isinstance(exc, Terminated) else signal.SIGINT
+        again = threading.Timer(0.001, os.kill, (os.getpid(), signum))
+        again.daemon = True
+        again.start()
+
+    return hook
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run one command; user mistakes -> one line and exit 2, Ctrl-C -> exit 130,
     SIGTERM -> the same clean stop and exit 143 (128 + SIGTERM, as a shell reports it)."""
@@ -88,6 +112,8 @@ def main(argv: list[str] | None = None) -> int:
             _OWNER[0] = os.getpid()
         except ValueError:  # main() called from a thread other than the main one
             pass
+    unraisable = sys.unraisablehook
+    sys.unraisablehook = _redeliver(unraisable)
     try:
         rc = _run(argv, name)
     except KeyboardInterrupt:  # at any point, also while the command modules import
@@ -99,6 +125,7 @@ def main(argv: list[str] | None = None) -> int:
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         rc = 141
     finally:
+        sys.unraisablehook = unraisable
         if installed:  # (None: a handler not set from Python; the default is the nearest)
             signal.signal(signal.SIGTERM, signal.SIG_DFL if previous is None else previous)
     # A command that stops cleanly (train: checkpoint written) catches the stop itself;
