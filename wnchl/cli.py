@@ -7,12 +7,13 @@ User mistakes raise :class:`~wnchl.errors.WnchlError` and are printed as one lin
 
 from __future__ import annotations
 
+import _thread
 import contextlib
 import importlib
 import os
 import signal
 import sys
-import threading
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -77,6 +78,11 @@ def _on_sigterm(signum: int, frame: object) -> None:
     raise Terminated
 
 
+def _send_later(pid: int, signum: int) -> None:
+    time.sleep(0.002)
+    os.kill(pid, signum)
+
+
 def _redeliver(default: Callable[[Any], object]) -> Callable[[Any], object]:
     """An unraisable hook for main(): Python swallows an exception raised where it cannot
     propagate, as a Ctrl-C (or SIGTERM's stop) that lands in a weakref callback while a
@@ -91,9 +97,9 @@ def _redeliver(default: Callable[[Any], object]) -> Callable[[Any], object]:
             default(unraisable)
             return
         signum = signal.SIGTERM if isinstance(exc, Terminated) else signal.SIGINT
-        again = threading.Timer(0.001, os.kill, (os.getpid(), signum))
-        again.daemon = True
-        again.start()
+        # A bare thread: threading's start() waits for it, and the signal it sends would
+        # then land in that wait, inside this hook.
+        _thread.start_new_thread(_send_later, (os.getpid(), signum))
 
     return hook
 
