@@ -21,6 +21,7 @@ import hashlib
 import os
 import shutil
 import subprocess
+import sys
 import tempfile
 from functools import cache
 from pathlib import Path
@@ -175,6 +176,38 @@ class CLibrary:
 
 
 _LOADED: dict[Path, CLibrary] = {}
+
+
+def load_kernel(
+    files: dict[str, str], sources: list[str], output: str, cdef: str, clones: str, what: str
+) -> tuple[cffi.FFI, object] | None:
+    """(ffi, lib) of a model kernel that numpy can stand in for with the same bits (the
+    NcHL update, the WNcHL products), or None when no compiler builds it. Tried in turn:
+    gcc's dynamic vectoriser cost model (the default -O2 one leaves loops with run-time
+    trip counts scalar; neither reorders a sum) with the macro ``clones`` defined (AVX2 /
+    AVX-512 clones where the compiler makes them), the same without it, plain -O2. A
+    cache or a library that fails (an unwritable HOME) is a one-line note naming ``what``,
+    never a stop: numpy then runs, slower."""
+    dynamic = "-fvect-cost-model=dynamic"
+    try:
+        for extra in ((dynamic, f"-D{clones}"), (dynamic,), ()):
+            try:
+                path = build(
+                    files, sources, kind="shared", output=output, flags=STRICT + OPT + extra
+                )
+            except BuildError:
+                continue
+            ffi = cffi.FFI()
+            ffi.cdef(cdef)
+            return ffi, ffi.dlopen(str(path))
+        return None
+    except (OSError, cffi.FFIError) as exc:
+        print(
+            f"note: the {what} kernel is not available here ({exc}); using numpy "
+            "(the same results, slower)",
+            file=sys.stderr,
+        )
+        return None
 
 
 def load_library(

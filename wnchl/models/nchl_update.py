@@ -18,7 +18,6 @@ Without a C compiler (or with ``WNCHL_NCHL_KERNEL=0``) the numpy form runs: same
 from __future__ import annotations
 
 import os
-import sys
 from functools import cache
 from pathlib import Path
 from typing import Any
@@ -42,8 +41,6 @@ def _layer_name(tag: str, layer: tuple[int, int, int]) -> str:
 
 @cache
 def _load(layers: Layers) -> tuple[Any, Any] | None:
-    import cffi
-
     from wnchl import cbridge
     from wnchl.c_runtime import RUNTIME_HEADERS, read
 
@@ -62,39 +59,17 @@ def _load(layers: Layers) -> tuple[Any, Any] | None:
             body.append("NK_LAYER({}, {}u, {}u, {}u)\n".format(name, *layer))
             cdef.append(f"void {name}({_ARGS.format(r=real)});")
         files[f"nk_{tag}.c"] = "".join(body)
-    # The sizes are run-time values in the generic function, and gcc's default -O2 cost
-    # model then leaves its row loop scalar; the dynamic one vectorises it across j (no
-    # sum is reordered: the same bits), with AVX2 and AVX-512 clones where gcc makes them
+    # The sizes are run-time values in the generic function: the dynamic cost model
+    # vectorises its row loop across j (the same bits), with AVX2 and AVX-512 clones
     # (ant-high's single step 0.77x, ant-medium's 0.80x on an AVX-512 EPYC, 2026-12-25).
-    # A compiler without the flags: plain -O2.
-    path = None
-    try:
-        dynamic = "-fvect-cost-model=dynamic"
-        for extra in ((dynamic, "-DNK_CLONES"), (dynamic,), ()):
-            try:
-                path = cbridge.build(
-                    files,
-                    ["nk_f64.c", "nk_f32.c"],
-                    kind="shared",
-                    output="libnchl_update.so",
-                    flags=cbridge.STRICT + cbridge.OPT + extra,
-                )
-                break
-            except cbridge.BuildError:
-                continue
-        if path is None:
-            return None
-        ffi = cffi.FFI()
-        ffi.cdef("\n".join(cdef))
-        return ffi, ffi.dlopen(str(path))
-    except (OSError, cffi.FFIError) as exc:  # an unwritable cache, a library that won't load
-        # numpy gives the same bits, only slower: say so once, never stop a run for it.
-        print(
-            f"note: the NcHL update kernel is not available here ({exc}); using numpy "
-            "(the same results, slower)",
-            file=sys.stderr,
-        )
-        return None
+    return cbridge.load_kernel(
+        files,
+        ["nk_f64.c", "nk_f32.c"],
+        "libnchl_update.so",
+        "\n".join(cdef),
+        "NK_CLONES",
+        "NcHL update",
+    )
 
 
 def load(layers: Layers = ()) -> tuple[Any, Any] | None:

@@ -21,7 +21,6 @@ rate the loops here reach, which stream each table once, adding into four partia
 from __future__ import annotations
 
 import os
-import sys
 from functools import cache
 from pathlib import Path
 from typing import Any
@@ -50,8 +49,6 @@ _AFTER = (
 
 @cache
 def _load() -> tuple[Any, Any] | None:
-    import cffi
-
     from wnchl import cbridge
 
     text = SOURCE.read_text(encoding="utf-8")
@@ -65,36 +62,9 @@ def _load() -> tuple[Any, Any] | None:
         cdef.append(f"void wk_rows_{tag}({_ROWS.format(r=real)});")
         cdef.append(f"void wk_before_{tag}({_BEFORE.format(r=real)});")
         cdef.append(f"void wk_after_{tag}({_AFTER.format(r=real)});")
-    path = None
-    try:
-        # gcc's default -O2 cost model leaves loops with run-time trip counts scalar; the
-        # dynamic one vectorises them across r and j (no sum reordered), with clones for
-        # AVX2 and AVX-512 where the compiler makes them. Else plain -O2.
-        dynamic = "-fvect-cost-model=dynamic"
-        for extra in ((dynamic, "-DWK_CLONES"), (dynamic,), ()):
-            try:
-                path = cbridge.build(
-                    files,
-                    sorted(files),
-                    kind="shared",
-                    output="libwnchl_products.so",
-                    flags=cbridge.STRICT + cbridge.OPT + extra,
-                )
-                break
-            except cbridge.BuildError:
-                continue
-        if path is None:
-            return None
-        ffi = cffi.FFI()
-        ffi.cdef("\n".join(cdef))
-        return ffi, ffi.dlopen(str(path))
-    except (OSError, cffi.FFIError) as exc:  # an unwritable cache, a library that won't load
-        print(
-            f"note: the WNcHL products kernel is not available here ({exc}); using numpy "
-            "(the same results, slower)",
-            file=sys.stderr,
-        )
-        return None
+    return cbridge.load_kernel(
+        files, sorted(files), "libwnchl_products.so", "\n".join(cdef), "WK_CLONES", "WNcHL products"
+    )
 
 
 def load() -> tuple[Any, Any] | None:
