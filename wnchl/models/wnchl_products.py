@@ -1,10 +1,14 @@
-"""The two products of a compact-caches WNcHL layer: compiled C, or numpy with the same bits.
+"""A compact-caches WNcHL step's sums: compiled C, or numpy with the same bits.
 
 For one layer of a single controller (wnchl/models/wnchl.py, "compact caches"), with x
-the layer's pre activations, ET the pre table (pre neurons x sums' factors, row stride
-``lde``) and V the post table (sums x post neurons, row stride ``ldv``)::
+the layer's pre activations, η its rule column, ET the pre table (pre neurons x sums'
+factors, row stride ``lde``) and V the post table (sums x post neurons, row stride
+``ldv``), :class:`LayerProducts` forms::
 
-    g = x · ET[:n_in, :rows]        z = g · V[:rows, :n_out]
+    S = (η∘x) · ET[:, :rows],   T = x · ET[:, :rows],   z = S · V[:rows] + η_post∘(T · V[:rows])
+
+and :class:`StepBook` the step's bookkeeping around the layers (P̄ from the block sums,
+a slot's window row, pre-table column and post-table row, its block's sum).
 
 ``wnchl_kernel.c`` takes every sum in one fixed order (first term first, left to right)
 and vectorises across the sums, never along one, so its bits depend on no BLAS kernel or
@@ -14,8 +18,8 @@ CPU (docs/reproducibility.md). The numpy form here adds in the C's order too
 times slower. It runs without a C compiler, or with ``WNCHL_PRODUCTS_KERNEL=0``.
 
 Why C: at M_w = W/N the two products are a step's work (2·(3 + K) multiply-adds per pre
-and per post neuron), and BLAS's matrix-vector products run them at a fraction of the
-rate the loops here reach, which stream each table once, adding into four partial rows.
+and per post neuron), and BLAS's matrix-vector products read each table twice for its
+two rows; the loops here read it once, adding into four partial rows at a time.
 """
 
 from __future__ import annotations
