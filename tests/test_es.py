@@ -128,6 +128,29 @@ def test_es1_can_recommend_its_mean_and_searches_alike_either_way() -> None:
         ES1(recommend="best")
 
 
+def test_es1_sigma_schedule_shrinks_the_offspring_spread_down_to_its_floor() -> None:
+    fixed = ES1(popsize=5, sigma=0.4)
+    es = ES1(popsize=5, sigma=0.4, sigma_decay=0.5, sigma_min=0.12)
+    s, r = es.init(2, 3), fixed.init(2, 3)
+    sigmas = []
+    rng = np.random.default_rng(1)
+    for _ in range(4):
+        pop, s = es.ask(s)
+        ref, r = fixed.ask(r)
+        if s.mean is not None:
+            # The same noise draw, scaled by the scheduled σ instead of the fixed one.
+            assert np.allclose((pop - s.mean) / s.sigma, (ref - r.mean) / r.sigma)
+        f = rng.standard_normal(len(pop))
+        sigmas.append(s.sigma)
+        s, _ = es.tell(s, pop, f)
+        r, _ = fixed.tell(r, ref, f)
+    # 0.4 -> 0.2 -> max(0.12, 0.1): the floor holds once reached.
+    assert sigmas == [0.4, 0.2, 0.12, 0.12] and s.sigma == 0.12 and r.sigma == 0.4
+    with pytest.raises(ConfigError, match="sigma_decay must be in"):
+        ES1(sigma_decay=1.5)
+    assert make_strategy("es1", sigma_decay=0.99, sigma_min=0.05).sigma_min == 0.05
+
+
 def test_ask_is_a_function_of_seed_and_generation() -> None:
     for es in (ES1(popsize=6), ES2(popsize=6), CMAES(popsize=6), RandomSearch(popsize=6)):
         a, _ = es.ask(es.init(5, 4))

@@ -45,6 +45,12 @@ STUDY+=(--progress lines)
 # 4. Confirm: the screen's two best arms to 25k x 3 seeds (es1-reeval seed 0 is at 14.3k).
 "${STUDY[@]}" --stage confirm
 
+# 4b. The recipe with a σ schedule (0.35 -> 0.1 over 25k): the recipe's curves swing
+#    between marks where every episode walks and marks where a few fall; a smaller late
+#    step should keep its mean on a walker. Before transfer, as it may be the winner.
+#    ~3 x 55 min.
+"${STUDY[@]}" --stage confirm --arms es1-reeval-mean-decay
+
 # 5. Transfer: the confirm winner on ant-high, both WNcHL M_w = 2 nets (3 seeds to 25k)
 #    and the two VSR presets (3 seeds to 5k); then RQ2 over everything on disk.
 "${STUDY[@]}" --stage transfer

@@ -51,9 +51,9 @@ _FLAGS: list[tuple[str, Any, str]] = [
     ),
     ("--lr", float, "learning rate (es2 0.2, openai-es Adam 0.01, pgpe ClipUp max_speed/2)"),
     ("--lr-decay", float, "es2 lr decay per generation (0.995)"),
-    ("--sigma-decay", float, "es2 σ decay per generation (0.999; openai-es 1 = none)"),
+    ("--sigma-decay", float, "σ decay per generation (es2 0.999; es1 / openai-es 1 = none)"),
     ("--lr-min", float, "es2: lr decays while above this (0.001)"),
-    ("--sigma-min", float, "es2 / openai-es: σ decays while above this (0.01 / 0)"),
+    ("--sigma-min", float, "es2 / es1 / openai-es: σ decays while above this (0.01 / 0 / 0)"),
     ("--parents", int, "es1: how many of the best are averaged (pop // 4)"),
     (
         "--recommend",

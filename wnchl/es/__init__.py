@@ -19,7 +19,16 @@ _REGISTRY: dict[str, tuple[type, dict[str, Any], set[str]]] = {
     "es1": (
         ES1,
         {},
-        {"popsize", "sigma", "parents", "init_range", "elite_reeval", "recommend"},
+        {
+            "popsize",
+            "sigma",
+            "parents",
+            "init_range",
+            "elite_reeval",
+            "recommend",
+            "sigma_decay",
+            "sigma_min",
+        },
     ),
     "es2": (
         ES2,

@@ -21,6 +21,10 @@ is drawn around, the run's recommended solution instead of the elite. It changes
 nothing in the search. On the Ant it is the steadier walker: an elite is the genome
 whose one episode (or few) scored best, which favours a lucky one, while the mean of the
 ``n`` best averages that luck away (docs/results.md, "ES1's mean").
+
+``sigma_decay`` < 1 (not the paper's, whose σ is fixed) shrinks σ each generation,
+``σ ← max(sigma_min, σ·sigma_decay)``: late in a run the mean then takes smaller steps,
+so a walker it has found is less often stepped off (docs/strategies.md, ES1).
 """
 
 from __future__ import annotations
@@ -30,7 +34,13 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from wnchl.errors import ConfigError
-from wnchl.es.base import Strategy, StrategyState, popsize_at_least, positive
+from wnchl.es.base import (
+    Strategy,
+    StrategyState,
+    non_negative,
+    popsize_at_least,
+    positive,
+)
 from wnchl.seeding import STREAM_INIT, STREAM_NOISE, rng_for
 from wnchl.vocab import ES1_RECOMMEND
 
@@ -49,12 +59,13 @@ class ES1(Strategy):
 
     Args:
         popsize: m, individuals per generation (elite included), >= 2.
-        sigma: σ, std of the Gaussian mutation around ``g_mean`` (fixed).
+        sigma: σ, std of the Gaussian mutation around ``g_mean`` (at the start).
         parents: n, how many of the best are averaged; default ``popsize // 4``.
         init_range: generation 0 is ``U(-init_range, init_range)``.
         elite_reeval: evaluate the elite again each generation (see the module doc).
         recommend: the solution :meth:`recommended` returns, ``"elite"`` (the paper's)
             or ``"mean"`` (``g_mean``; see the module doc).
+        sigma_decay, sigma_min: σ's schedule, 1.0 = fixed (the paper's).
     """
 
     START_FIELD = "mean"
@@ -69,6 +80,8 @@ class ES1(Strategy):
         init_range: float = 1.0,
         elite_reeval: bool = False,
         recommend: str = "elite",
+        sigma_decay: float = 1.0,
+        sigma_min: float = 0.0,
     ) -> None:
         self.popsize = popsize_at_least("pop", popsize, 2)
         self.sigma = positive("sigma", sigma)
@@ -82,6 +95,10 @@ class ES1(Strategy):
                 f"recommend must be one of {', '.join(ES1_RECOMMEND)}, got {recommend!r}"
             )
         self.recommend = recommend
+        self.sigma_decay = positive("sigma_decay", sigma_decay)
+        if self.sigma_decay > 1.0:
+            raise ConfigError(f"sigma_decay must be in (0, 1], got {sigma_decay}")
+        self.sigma_min = non_negative("sigma_min", sigma_min)
 
     def init(self, seed: int, dim: int) -> ES1State:
         return ES1State(
@@ -133,8 +150,12 @@ class ES1(Strategy):
         mean = population[order[: self.parents]].mean(axis=0)
         best = int(order[0])
         kept = state.elite is not None and best == 0
+        sigma = state.sigma
+        if self.sigma_decay != 1.0 and sigma > self.sigma_min:
+            sigma = max(self.sigma_min, sigma * self.sigma_decay)
         new = replace(
             state,
+            sigma=sigma,
             mean=mean,
             elite=population[best].copy(),
             elite_fitness=float(f[best]),

@@ -56,6 +56,17 @@ ARMS: dict[str, dict[str, Any]] = {
     # instead of its elite (docs/results.md, "ES1's mean"). Not screened: its search is
     # es1-reeval's, so it goes straight to confirm.
     "es1-reeval-mean": dict(es="es1", pop=40, sigma=0.35, elite_reeval=True, recommend="mean"),
+    # The same with σ shrinking 0.35 -> 0.1 (0.21 at 10k, 0.1 from ~25k): the mean's
+    # late steps get smaller, so a walker it has reached is less often stepped off.
+    "es1-reeval-mean-decay": dict(
+        es="es1",
+        pop=40,
+        sigma=0.35,
+        elite_reeval=True,
+        recommend="mean",
+        sigma_decay=0.998,
+        sigma_min=0.1,
+    ),
     "es2-500": dict(es="es2", pop=500),
     "es2-100": dict(es="es2", pop=100),
     # ES2 at the NCHL reference code's effective step: it updates with θ + σε instead of
