@@ -477,10 +477,17 @@ def test_a_hand_edited_config_toml_is_noted_on_resume_and_the_checkpoint_wins(
     assert capsys.readouterr().err == ""
     # A run that began before a key existed lacks it: not an edit (nor for a strategy
     # without that key).
-    assert 'recommend = "elite"\n' in toml.read_text()
-    toml.write_text(toml.read_text().replace('recommend = "elite"\n', ""))
+    text = toml.read_text()
+    for line in ('recommend = "elite"\n', "sigma_decay = 1.0\n", "sigma_min = 0.0\n"):
+        assert line in text
+        text = text.replace(line, "")
+    toml.write_text(text)
     resume(run, overrides={"gens": 5}, progress="off")
     assert capsys.readouterr().err == ""
+    # Present with another value, it is an edit.
+    toml.write_text(toml.read_text().replace("sigma_decay = 1.0\n", "sigma_decay = 0.5\n"))
+    resume(run, overrides={"gens": 5}, progress="off")
+    assert "(sigma_decay = 0.5 there, 1.0 here)" in capsys.readouterr().err
     train(_cfg(tmp_path / "es2", es="es2", pop=6, gens=1), progress="off")
     assert "recommend" not in (tmp_path / "es2" / "config.toml").read_text()
     resume(tmp_path / "es2", overrides={"gens": 2}, progress="off")

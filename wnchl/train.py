@@ -588,7 +588,8 @@ def _resolve(cfg: TrainConfig, strategy: Any) -> dict[str, Any]:
 
 # Keys a later version added, with the value a run that began before them has (its
 # config file lacks them): a resume does not call the file edited for their absence.
-_ADDED_LATER: dict[str, Any] = {"recommend": "elite"}
+# (ES1 took sigma_decay / sigma_min on 2026-12-25; ES2 and OpenAI-ES always wrote them.)
+_ADDED_LATER: dict[str, Any] = {"recommend": "elite", "sigma_decay": 1.0, "sigma_min": 0.0}
 
 
 def _edited_config(run_dir: Path, resolved: dict[str, Any]) -> str | None:
