@@ -333,6 +333,7 @@ class RunDir:
         """The one checkpoint write: the log reaches the disk first. ``data`` is the file's
         bytes, or a function that writes the checkpoint file atomically at the path given."""
         if self._log is not None:
+            self._check_log_file()
             self._log.flush()
             os.fsync(self._log.fileno())
         crash_point()
@@ -391,11 +392,29 @@ class RunDir:
 
     def append_log(self, record: dict[str, Any]) -> None:
         assert self._log is not None, "start_log first"
+        self._check_log_file()
         if self._session is not None:  # a resume's first generation: who resumed it
             self._record_session()
         crash_point()
         self._log.write(json.dumps(record, allow_nan=False) + "\n")
         self._log.flush()
+
+    def _check_log_file(self) -> None:
+        """Stop if log.jsonl is no longer the file the run writes (replaced or removed
+        under it, say by ``git stash`` or a sync tool): its records would go to a deleted
+        file. Stopping before the next checkpoint keeps the run resumable without a gap."""
+        assert self._log is not None
+        p = self.path / LOG
+        try:
+            same = os.path.samestat(os.fstat(self._log.fileno()), os.stat(p))
+        except FileNotFoundError:
+            same = False
+        if not same:
+            raise RunDirError(
+                f"{p} was replaced or removed while the run was writing it; stopped "
+                f"before the next checkpoint: `wnchl train --resume {self.path}` continues "
+                "exactly"
+            )
 
 
 def _refuse_for_new(path: Path, st: str) -> None:
