@@ -148,7 +148,16 @@ def test_es1_sigma_schedule_shrinks_the_offspring_spread_down_to_its_floor() -> 
     assert sigmas == [0.4, 0.2, 0.12, 0.12] and s.sigma == 0.12 and r.sigma == 0.4
     with pytest.raises(ConfigError, match="sigma_decay must be in"):
         ES1(sigma_decay=1.5)
+    with pytest.raises(ConfigError, match=r"sigma_min \(0.5\) must not exceed sigma \(0.4\)"):
+        ES1(sigma=0.4, sigma_decay=0.9, sigma_min=0.5)
     assert make_strategy("es1", sigma_decay=0.99, sigma_min=0.05).sigma_min == 0.05
+    # Without a floor σ shrinks towards 0 but never reaches it (a checkpoint refuses 0).
+    tiny = ES1(popsize=3, sigma=1e-300, sigma_decay=1e-10)
+    t = tiny.init(0, 2)
+    for _ in range(2):
+        pop, t = tiny.ask(t)
+        t, _ = tiny.tell(t, pop, np.arange(len(pop), dtype=float))
+    assert t.sigma == np.finfo(np.float64).tiny
 
 
 def test_ask_is_a_function_of_seed_and_generation() -> None:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import time
@@ -168,22 +169,32 @@ def test_a_log_replaced_under_a_running_run_stops_it_before_a_gap(tmp_path: Path
     # `git stash` (or a sync tool) rewrites log.jsonl as a new file while the run holds
     # the old one open: the run stops before its next checkpoint and resumes with no gap.
     run, full = tmp_path / "run", tmp_path / "full"
+    at = [1]  # the generation after whose record the log is replaced
 
     def replace_log(rec: dict) -> None:
-        if rec["gen"] == 1:
+        if rec["gen"] == at[0]:
             log = run / "log.jsonl"
             text = log.read_bytes()
             log.unlink()
             log.write_bytes(text)
 
-    cfg = _cfg(run, gens=5, checkpoint_every=1)
-    with pytest.raises(RunDirError, match="log.jsonl was replaced or removed while the run"):
-        train(cfg, progress="off", callback=replace_log)
+    def strip(d: Path) -> list[dict]:
+        return [{k: v for k, v in r.items() if "time" not in k} for r in read_log(d)]
+
+    train(_cfg(full, gens=5, checkpoint_every=1), progress="off")
+    with pytest.raises(RunDirError, match="log.jsonl was replaced or removed .* while the run"):
+        train(_cfg(run, gens=5, checkpoint_every=1), progress="off", callback=replace_log)
     assert len(read_log(run)) == 2  # generations 0 and 1; the checkpoint is at 2
     resume(run, progress="off")
-    train(_cfg(full, gens=5, checkpoint_every=1), progress="off")
-    strip = [{k: v for k, v in r.items() if "time" not in k} for r in read_log(run)]
-    assert strip == [{k: v for k, v in r.items() if "time" not in k} for r in read_log(full)]
+    assert strip(run) == strip(full)
+    # Replaced after the last record: the final checkpoint is refused too, so the one on
+    # disk (generation 0) and the log still agree.
+    shutil.rmtree(run)
+    at[0] = 4
+    with pytest.raises(RunDirError, match="replaced or removed"):
+        train(_cfg(run, gens=5, checkpoint_every=10), progress="off", callback=replace_log)
+    resume(run, progress="off")
+    assert strip(run) == strip(full)
 
 
 def test_the_log_is_on_disk_before_each_checkpoint(tmp_path: Path, monkeypatch):

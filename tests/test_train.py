@@ -459,6 +459,19 @@ def test_one_generation_on_a_real_preset(tmp_path: Path) -> None:
     assert read_log(tmp_path / "real")[0]["env_steps"] <= 4 * 30
 
 
+def test_a_resumed_es1_keeps_its_sigma_schedule(tmp_path: Path) -> None:
+    # σ lives in the checkpoint: a resume continues the schedule, not the config's start.
+    kw = dict(sigma=0.4, sigma_decay=0.9, sigma_min=0.2)
+    train(_cfg(tmp_path / "a", gens=3, **kw), progress="off")
+    resume(tmp_path / "a", overrides={"gens": 8}, progress="off")
+    train(_cfg(tmp_path / "b", gens=8, **kw), progress="off")
+    a, b = read_log(tmp_path / "a"), read_log(tmp_path / "b")
+    assert _strip(a) == _strip(b)
+    assert [r["sigma"] for r in a] == pytest.approx(
+        [0.4, 0.36, 0.324, 0.2916, 0.26244, 0.236196, 0.2125764, 0.2]
+    )
+
+
 def test_a_hand_edited_config_toml_is_noted_on_resume_and_the_checkpoint_wins(
     tmp_path: Path, capsys
 ) -> None:

@@ -402,18 +402,17 @@ class RunDir:
     def _check_log_file(self) -> None:
         """Stop if log.jsonl is no longer the file the run writes (replaced or removed
         under it, say by ``git stash`` or a sync tool): its records would go to a deleted
-        file. Stopping before the next checkpoint keeps the run resumable without a gap."""
+        file. Stopping before the next checkpoint keeps the log and the checkpoint on disk
+        in step. Only definite evidence counts (the open file has no name left, or the path
+        is gone), not inode numbers, which some network and overlay filesystems report
+        differently for a path and an open descriptor."""
         assert self._log is not None
         p = self.path / LOG
-        try:
-            same = os.path.samestat(os.fstat(self._log.fileno()), os.stat(p))
-        except FileNotFoundError:
-            same = False
-        if not same:
+        if os.fstat(self._log.fileno()).st_nlink == 0 or not p.exists():
             raise RunDirError(
-                f"{p} was replaced or removed while the run was writing it; stopped "
-                f"before the next checkpoint: `wnchl train --resume {self.path}` continues "
-                "exactly"
+                f"{p} was replaced or removed (or its directory moved) while the run was "
+                f"writing it; stopped before the next checkpoint: `wnchl train --resume "
+                f"{self.path}` continues from the checkpoint on disk"
             )
 
 

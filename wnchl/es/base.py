@@ -134,6 +134,10 @@ def antithetic(half: np.ndarray) -> np.ndarray:
     return np.concatenate([half, -half])
 
 
+# The smallest σ a decaying schedule reaches: never 0, which a checkpoint refuses.
+SIGMA_TINY = float(np.finfo(np.float64).tiny)
+
+
 def positive(name: str, value: float) -> float:
     if isinstance(value, bool) or not (value > 0 and np.isfinite(value)):
         raise ConfigError(f"{name} must be a positive number, got {value!r}")

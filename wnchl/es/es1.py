@@ -35,6 +35,7 @@ import numpy as np
 
 from wnchl.errors import ConfigError
 from wnchl.es.base import (
+    SIGMA_TINY,
     Strategy,
     StrategyState,
     non_negative,
@@ -99,6 +100,8 @@ class ES1(Strategy):
         if self.sigma_decay > 1.0:
             raise ConfigError(f"sigma_decay must be in (0, 1], got {sigma_decay}")
         self.sigma_min = non_negative("sigma_min", sigma_min)
+        if self.sigma_min > self.sigma:
+            raise ConfigError(f"sigma_min ({sigma_min}) must not exceed sigma ({sigma})")
 
     def init(self, seed: int, dim: int) -> ES1State:
         return ES1State(
@@ -152,7 +155,7 @@ class ES1(Strategy):
         kept = state.elite is not None and best == 0
         sigma = state.sigma
         if self.sigma_decay != 1.0 and sigma > self.sigma_min:
-            sigma = max(self.sigma_min, sigma * self.sigma_decay)
+            sigma = max(self.sigma_min, sigma * self.sigma_decay, SIGMA_TINY)
         new = replace(
             state,
             sigma=sigma,

@@ -24,6 +24,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from wnchl.es.base import (
+    SIGMA_TINY,
     Strategy,
     StrategyState,
     antithetic,
@@ -120,7 +121,7 @@ class OpenAIES(Strategy):
         step = a * m / (np.sqrt(v) + self.eps)
         sigma = state.sigma
         if self.sigma_decay != 1.0 and sigma > self.sigma_min:
-            sigma = max(self.sigma_min, sigma * self.sigma_decay)
+            sigma = max(self.sigma_min, sigma * self.sigma_decay, SIGMA_TINY)  # never 0
         new = replace(state, theta=state.theta + step, m=m, v=v, sigma=sigma)
         return new, {"sigma": state.sigma, "step": float(np.sqrt(step @ step))}
 

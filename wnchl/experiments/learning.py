@@ -56,7 +56,7 @@ ARMS: dict[str, dict[str, Any]] = {
     # instead of its elite (docs/results.md, "ES1's mean"). Not screened: its search is
     # es1-reeval's, so it goes straight to confirm.
     "es1-reeval-mean": dict(es="es1", pop=40, sigma=0.35, elite_reeval=True, recommend="mean"),
-    # The same with σ shrinking 0.35 -> 0.1 (0.21 at 10k, 0.1 from ~25k): the mean's
+    # The same with σ shrinking 0.35 -> 0.1 (0.21 at 10k, 0.1 at 25k): the mean's
     # late steps get smaller, so a walker it has reached is less often stepped off.
     "es1-reeval-mean-decay": dict(
         es="es1",
