@@ -138,6 +138,15 @@ def antithetic(half: np.ndarray) -> np.ndarray:
 SIGMA_TINY = float(np.finfo(np.float64).tiny)
 
 
+def decayed_sigma(sigma: float, decay: float, floor: float) -> float:
+    """One generation of a σ schedule: ``max(floor, σ·decay)`` while σ is above the floor
+    (decay 1 = fixed), never below :data:`SIGMA_TINY`. (ES2 keeps its own rule, the
+    reference code's, which may step once below its floor.)"""
+    if decay == 1.0 or sigma <= floor:
+        return sigma
+    return max(floor, sigma * decay, SIGMA_TINY)
+
+
 def positive(name: str, value: float) -> float:
     if isinstance(value, bool) or not (value > 0 and np.isfinite(value)):
         raise ConfigError(f"{name} must be a positive number, got {value!r}")

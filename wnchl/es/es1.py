@@ -35,9 +35,9 @@ import numpy as np
 
 from wnchl.errors import ConfigError
 from wnchl.es.base import (
-    SIGMA_TINY,
     Strategy,
     StrategyState,
+    decayed_sigma,
     non_negative,
     popsize_at_least,
     positive,
@@ -153,12 +153,9 @@ class ES1(Strategy):
         mean = population[order[: self.parents]].mean(axis=0)
         best = int(order[0])
         kept = state.elite is not None and best == 0
-        sigma = state.sigma
-        if self.sigma_decay != 1.0 and sigma > self.sigma_min:
-            sigma = max(self.sigma_min, sigma * self.sigma_decay, SIGMA_TINY)
         new = replace(
             state,
-            sigma=sigma,
+            sigma=decayed_sigma(state.sigma, self.sigma_decay, self.sigma_min),
             mean=mean,
             elite=population[best].copy(),
             elite_fitness=float(f[best]),

@@ -24,11 +24,11 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from wnchl.es.base import (
-    SIGMA_TINY,
     Strategy,
     StrategyState,
     antithetic,
     centred_ranks,
+    decayed_sigma,
     fraction,
     non_negative,
     popsize_at_least,
@@ -119,9 +119,7 @@ class OpenAIES(Strategy):
         v = self.beta2 * state.v + (1 - self.beta2) * (g * g)
         a = self.lr * np.sqrt(1 - self.beta2**t) / (1 - self.beta1**t)
         step = a * m / (np.sqrt(v) + self.eps)
-        sigma = state.sigma
-        if self.sigma_decay != 1.0 and sigma > self.sigma_min:
-            sigma = max(self.sigma_min, sigma * self.sigma_decay, SIGMA_TINY)  # never 0
+        sigma = decayed_sigma(state.sigma, self.sigma_decay, self.sigma_min)
         new = replace(state, theta=state.theta + step, m=m, v=v, sigma=sigma)
         return new, {"sigma": state.sigma, "step": float(np.sqrt(step @ step))}
 
