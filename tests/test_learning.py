@@ -303,6 +303,31 @@ def test_report_only_tabulates_a_stage_under_way_and_trains_nothing(tmp_path: Pa
     assert "`pgpe`" not in per_run  # not started: no row
 
 
+def test_transfer_ranks_only_confirm_arms_scored_on_every_seed(tmp_path: Path, capsys) -> None:
+    """A confirm report keeps every arm that ran in it, also one paused before the budget
+    (or left from an earlier choice of the screen's two best): transfer takes the winner
+    among the finished arms and names the others, rather than refusing to start."""
+    out = tmp_path / "study"
+    confirm = [*ARGS, "--stage", "confirm", "--out", str(out)]
+    assert main([*confirm, "--arms", "es1", "--until", "16"]) == 0  # each run paused at 16
+    transfer = [*ARGS, "--stage", "transfer", "--tasks", "ant-medium", "--out", str(out)]
+    capsys.readouterr()
+    assert main(transfer) == 2  # no arm is finished
+    err = capsys.readouterr().err
+    assert "no arm has all its runs scored at 24 evaluations" in err and "es1 (0 of 3" in err
+    assert main([*confirm, "--arms", "pgpe"]) == 0
+    assert {r["arm"] for r in json.loads((out / "confirm.json").read_text())["rows"]} == {
+        "es1",
+        "pgpe",
+    }
+    capsys.readouterr()
+    assert main(transfer) == 0
+    said = capsys.readouterr().out
+    assert "the confirm winner is pgpe" in said and "es1 (0 of 3 runs there)" in said
+    runs = sorted(str(p.relative_to(out)) for p in out.glob("runs/ant-medium/wnchl2/*/seed*"))
+    assert runs == ["runs/ant-medium/wnchl2/pgpe/seed0"]
+
+
 def test_transfer_tasks_keeps_only_those_targets(tmp_path: Path, capsys) -> None:
     out = tmp_path / "study"
     args = [*ARGS, "--stage", "transfer", "--arms", "es1", "--runs", "1", "--out", str(out)]

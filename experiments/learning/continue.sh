@@ -52,6 +52,10 @@ STUDY+=(--progress lines)
 "${STUDY[@]}" --stage confirm --arms es1-reeval-mean-decay
 
 # 5. Transfer: the confirm winner on ant-high, both WNcHL M_w = 2 nets (3 seeds to 25k)
-#    and the two VSR presets (3 seeds to 5k); then RQ2 over everything on disk.
+#    and the two VSR presets (3 seeds to 5k); then RQ2 over everything on disk. Seed by
+#    seed, so every target has a first figure after ~4 h rather than ant-high's three
+#    seeds alone: --runs N trains seeds 0..N-1 and reuses the finished ones.
+"${STUDY[@]}" --stage transfer --runs 1
+"${STUDY[@]}" --stage transfer --runs 2
 "${STUDY[@]}" --stage transfer
 "${STUDY[@]}" --stage rq2

@@ -10,7 +10,8 @@ Stages (each resumable: a killed stage continues exactly where it stopped):
               or ``--arms``) to 25 000 evaluations x 3 seeds. Seeds 0 and 1 continue
               the screen's run directories (resumed, not restarted).
 ``transfer``  the confirm winner (or ``--arms``) on ant-high NcHL, WNcHL M_w = 2 on
-              both Ant nets, and NcHL on two VSR presets.
+              both Ant nets, and NcHL on two VSR presets. The winner: the best mean
+              at the confirm budget among confirm's arms scored there on every seed.
 
 Every run is scored at fixed evaluation marks (every ``mark_every`` evaluations plus
 5k / 10k / 25k) by its recommended solution on held-out test episodes
@@ -365,20 +366,43 @@ def _specs(arms: Sequence[Arm], targets: Sequence[Target], seeds: int, evals: in
     ]
 
 
-def _ranking(specs: Sequence[RunSpec], out: Path, mark: int) -> list[tuple[float, Arm]]:
-    """Arms by the mean over seeds of the test score at ``mark`` (best first)."""
+def _ranking(
+    specs: Sequence[RunSpec], out: Path, mark: int, *, unfinished: list[str] | None = None
+) -> list[tuple[float, Arm]]:
+    """Arms by the mean over seeds of the test score at ``mark`` (best first).
+
+    A run without a score at ``mark`` is an error, unless ``unfinished`` is given: then
+    arms with such a run are left out of the ranking and described in it (an arm a
+    stage's report keeps from an earlier choice, or one still under way)."""
     by_arm: dict[str, list[float]] = {}
     arms: dict[str, Arm] = {}
+    missing: dict[str, int] = {}
     for s in specs:
         rec = read_scores(s.run_dir(out)).get(mark)
-        if rec is None:
-            raise WnchlError(
-                f"{s.arm.name} seed{s.seed} has no test score at {mark} evaluations: "
-                "finish the previous stage first (or name the arms with --arms)"
-            )
-        by_arm.setdefault(s.arm.name, []).append(rec["mean"])
         arms[s.arm.name] = s.arm
-    ranked = sorted(((float(np.mean(v)), arms[k]) for k, v in by_arm.items()), key=lambda t: -t[0])
+        if rec is None:
+            if unfinished is None:
+                raise WnchlError(
+                    f"{s.arm.name} seed{s.seed} has no test score at {mark} evaluations: "
+                    "finish the previous stage first (or name the arms with --arms)"
+                )
+            missing[s.arm.name] = missing.get(s.arm.name, 0) + 1
+            continue
+        by_arm.setdefault(s.arm.name, []).append(rec["mean"])
+    if missing:
+        assert unfinished is not None
+        seeds = {k: sum(s.arm.name == k for s in specs) for k in missing}
+        unfinished += [f"{k} ({seeds[k] - n} of {seeds[k]} runs there)" for k, n in missing.items()]
+        if len(missing) == len(arms):
+            raise WnchlError(
+                f"no arm has all its runs scored at {mark} evaluations "
+                f"({', '.join(unfinished)}): finish the previous stage first "
+                "(or name the arms with --arms)"
+            )
+    ranked = sorted(
+        ((float(np.mean(v)), arms[k]) for k, v in by_arm.items() if k not in missing),
+        key=lambda t: -t[0],
+    )
     return ranked
 
 
@@ -397,9 +421,11 @@ def stage_specs(
     out: Path,
     arms: Sequence[Arm] | None,
     tasks: Sequence[str] | None = None,
+    say: Callable[[str], None] | None = None,
 ) -> list[RunSpec]:
     """The runs of ``stage``; without ``arms``, confirm takes the two best arms of the
-    screen (by the mean test score at the screen budget) and transfer the best of confirm.
+    screen (by the mean test score at the screen budget) and transfer the best of confirm
+    among the arms scored at the confirm budget on every seed (``say`` tells which).
     ``tasks`` keeps only the transfer targets on those tasks (``ant-medium``: its WNcHL), or
     names one as task/net (``ant-high/wnchl2``)."""
     if stage not in STAGES:
@@ -408,13 +434,27 @@ def stage_specs(
         arms = list(arms) if arms else [parse_arm(a) for a in SCREEN_ARMS]
         return _specs(arms, [STUDY_TASK], budget.screen_seeds, budget.screen_evals)
     if not arms:
-        screen_arms = _stage_arms(out, "screen", SCREEN_ARMS)
-        screen = _specs(screen_arms, [STUDY_TASK], budget.screen_seeds, budget.screen_evals)
-        arms = [a for _, a in _ranking(screen, out, budget.screen_evals)[:2]]
+        if stage == "transfer" and (Path(out) / "confirm.json").exists():
+            arms = []  # the confirm report names its arms: the screen is not needed
+        else:
+            screen_arms = _stage_arms(out, "screen", SCREEN_ARMS)
+            screen = _specs(screen_arms, [STUDY_TASK], budget.screen_seeds, budget.screen_evals)
+            arms = [a for _, a in _ranking(screen, out, budget.screen_evals)[:2]]
         if stage == "transfer":
             confirm_arms = _stage_arms(out, "confirm", [a.name for a in arms])
             confirm = _specs(confirm_arms, [STUDY_TASK], budget.confirm_seeds, budget.confirm_evals)
-            arms = [_ranking(confirm, out, budget.confirm_evals)[0][1]]
+            unfinished: list[str] = []
+            score, best = _ranking(confirm, out, budget.confirm_evals, unfinished=unfinished)[0]
+            if say is not None:
+                left = "; not ranked, as not every seed is there yet: "
+                say(
+                    f"transfer: the confirm winner is {best.name} "
+                    f"({score:.1f} at {budget.confirm_evals} evaluations, the mean over "
+                    f"{budget.confirm_seeds} seeds"
+                    + (left + ", ".join(unfinished) if unfinished else "")
+                    + ")"
+                )
+            arms = [best]
     if stage == "confirm":
         return _specs(arms, [STUDY_TASK], budget.confirm_seeds, budget.confirm_evals)
     targets: tuple[Target, ...] = TRANSFER
@@ -737,7 +777,7 @@ def report(
     tasks: Sequence[str] | None = None,
 ) -> Path:
     """Write the stage's report from what its runs hold now (a study under way)."""
-    specs = stage_specs(stage, budget, out, arms, tasks)
+    specs = stage_specs(stage, budget, out, arms, tasks, say=print)
     return write_report(stage, specs, out, budget, None)
 
 
@@ -751,7 +791,7 @@ def run(
 ) -> Path:
     """Run (or continue) one stage and write its report; returns the report's path."""
     t0 = time.perf_counter()
-    specs = stage_specs(stage, budget, out, arms, tasks)
+    specs = stage_specs(stage, budget, out, arms, tasks, say=ex.say)
     names = sorted({s.arm.name for s in specs})
     total = sum(stop_at(s, ex.until) for s in specs)
     pause = "" if ex.until is None else f" (each paused at {ex.until} at most)"
