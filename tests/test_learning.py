@@ -326,6 +326,15 @@ def test_transfer_ranks_only_confirm_arms_scored_on_every_seed(tmp_path: Path, c
     assert "the confirm winner is pgpe" in said and "es1 (0 of 3 runs there)" in said
     runs = sorted(str(p.relative_to(out)) for p in out.glob("runs/ant-medium/wnchl2/*/seed*"))
     assert runs == ["runs/ant-medium/wnchl2/pgpe/seed0"]
+    # --arms winner: more seeds of the winner (RQ2 wants >= 5 runs a side at 25k)
+    assert main([*confirm, "--arms", "winner", "--runs", "4"]) == 0
+    assert (out / "runs/ant-medium/nchl/pgpe/seed3").exists()
+    assert not (out / "runs/ant-medium/nchl/es1/seed3").exists()
+    assert main([*ARGS, "--stage", "screen", "--arms", "winner", "--out", str(out)]) == 2
+    empty = [*ARGS, "--stage", "transfer", "--arms", "winner", "--out", str(tmp_path / "none")]
+    capsys.readouterr()
+    assert main(empty) == 2
+    assert "no confirm report" in capsys.readouterr().err
 
 
 def test_transfer_tasks_keeps_only_those_targets(tmp_path: Path, capsys) -> None:
@@ -379,5 +388,7 @@ def test_the_committed_study_queue_runs_end_to_end_at_the_tiny_budget(tmp_path: 
     }
     rq2 = (out / "rq2.md").read_text()
     assert "| ant-medium | `es1-reeval` | 16 | 5 |" in rq2  # >= 5 runs a side at the mark
+    win = learning.confirm_winner(out, learning.BUDGETS["tiny"]).name
+    assert f"| ant-medium | `{win}` | 24 | 5 |" in rq2, rq2  # and at the confirm budget
     for stage in ("screen", "confirm", "transfer"):
         assert (out / f"{stage}.md").exists(), stage

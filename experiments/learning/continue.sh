@@ -59,3 +59,9 @@ STUDY+=(--progress lines)
 "${STUDY[@]}" --stage transfer --runs 2
 "${STUDY[@]}" --stage transfer
 "${STUDY[@]}" --stage rq2
+
+# 6. RQ2 at 25k with >= 5 runs a side (issue 11): the confirm winner's seeds 3 and 4 on
+#    ant-medium NcHL and on its WNcHL M_w = 2. ~4 x 55 min.
+"${STUDY[@]}" --stage confirm --arms winner --runs 5
+"${STUDY[@]}" --stage transfer --arms winner --tasks ant-medium --runs 5
+"${STUDY[@]}" --stage rq2

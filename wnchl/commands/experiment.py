@@ -11,7 +11,8 @@ or resumed when the command is run again; tables and figures land in
 ``learning`` (issue 11: which strategy learns the Ant fastest) runs one ``--stage``
 (screen, confirm, transfer) at budget ``tiny``, ``small`` (pilots) or ``study``
 (default: screen 10k evaluations x 2 seeds, confirm 25k x 3); ``--arms`` picks the
-arms (e.g. ``pgpe,pgpe[max_speed=0.3]``), ``--runs N`` the seeds per arm of the stage,
+arms (e.g. ``pgpe,pgpe[max_speed=0.3]``; ``winner``: the confirm winner, as transfer
+picks it), ``--runs N`` the seeds per arm of the stage,
 ``--until N`` a pause point (each run stops at its last test mark at or below N
 evaluations; the same command without it continues, exactly).
 ``--stage rq2`` trains nothing: it scores the paper's RQ2 over the Ant runs the other
@@ -66,7 +67,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="learning: which stage to run (rq2: RQ2 over the study's runs, trains nothing)",
     )
     p.add_argument(
-        "--arms", metavar="A,B", help="learning: the arms (default: the stage's own choice)"
+        "--arms",
+        metavar="A,B",
+        help="learning: the arms (default: the stage's own choice; 'winner': the confirm winner)",
     )
     p.add_argument(
         "--report-only",
@@ -124,12 +127,16 @@ def _run_learning(args: argparse.Namespace) -> int:
     name = args.budget or "study"
     if name not in learning.BUDGETS:
         raise WnchlError(f"learning budgets: {', '.join(learning.BUDGETS)}; got {name!r}")
+    out = Path(args.out)
     arms = None
-    if args.arms:
+    if args.arms and args.arms.strip() == learning.WINNER:
+        if args.stage == "screen":
+            raise WnchlError("--arms winner (the confirm winner) does not apply to the screen")
+        arms = [learning.confirm_winner(out, learning.BUDGETS[name], print)]
+    elif args.arms:
         arms = [learning.parse_arm(a) for a in _split_arms(args.arms)]
         if not arms:
             raise WnchlError(f"--arms {args.arms!r} names no arm")
-    out = Path(args.out)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:

@@ -415,6 +415,40 @@ def _stage_arms(out: Path, stage: str, default: Sequence[str]) -> list[Arm]:
     return [parse_arm(a) for a in default]
 
 
+WINNER = "winner"  # --arms winner: the confirm winner, as transfer picks it
+
+
+def confirm_winner(
+    out: Path,
+    budget: StudyBudget,
+    say: Callable[[str], None] | None = None,
+    *,
+    default: Sequence[str] | None = None,
+) -> Arm:
+    """The best arm of confirm: the highest mean over its ``confirm_seeds`` seeds at the
+    confirm budget, among the arms of ``confirm.json`` (else ``default``) scored there on
+    every seed. ``say`` gets one line naming it and any arm left out."""
+    names = default
+    if names is None:
+        if not (Path(out) / "confirm.json").exists():
+            raise WnchlError(f"no confirm report in {out}: run --stage confirm first")
+        names = []
+    confirm_arms = _stage_arms(out, "confirm", names)
+    confirm = _specs(confirm_arms, [STUDY_TASK], budget.confirm_seeds, budget.confirm_evals)
+    unfinished: list[str] = []
+    score, best = _ranking(confirm, out, budget.confirm_evals, unfinished=unfinished)[0]
+    if say is not None:
+        left = "; not ranked, as not every seed is there yet: "
+        say(
+            f"the confirm winner is {best.name} "
+            f"({score:.1f} at {budget.confirm_evals} evaluations, the mean over "
+            f"{budget.confirm_seeds} seeds"
+            + (left + ", ".join(unfinished) if unfinished else "")
+            + ")"
+        )
+    return best
+
+
 def stage_specs(
     stage: str,
     budget: StudyBudget,
@@ -441,20 +475,7 @@ def stage_specs(
             screen = _specs(screen_arms, [STUDY_TASK], budget.screen_seeds, budget.screen_evals)
             arms = [a for _, a in _ranking(screen, out, budget.screen_evals)[:2]]
         if stage == "transfer":
-            confirm_arms = _stage_arms(out, "confirm", [a.name for a in arms])
-            confirm = _specs(confirm_arms, [STUDY_TASK], budget.confirm_seeds, budget.confirm_evals)
-            unfinished: list[str] = []
-            score, best = _ranking(confirm, out, budget.confirm_evals, unfinished=unfinished)[0]
-            if say is not None:
-                left = "; not ranked, as not every seed is there yet: "
-                say(
-                    f"transfer: the confirm winner is {best.name} "
-                    f"({score:.1f} at {budget.confirm_evals} evaluations, the mean over "
-                    f"{budget.confirm_seeds} seeds"
-                    + (left + ", ".join(unfinished) if unfinished else "")
-                    + ")"
-                )
-            arms = [best]
+            arms = [confirm_winner(out, budget, say, default=[a.name for a in arms])]
     if stage == "confirm":
         return _specs(arms, [STUDY_TASK], budget.confirm_seeds, budget.confirm_evals)
     targets: tuple[Target, ...] = TRANSFER
