@@ -1,0 +1,137 @@
+"""Two ways to pick a run's final solution, estimated from the held-out marks on disk.
+
+Every learning-study run scores its recommended solution at each test mark on the same
+20 held-out episodes (`test_scores.jsonl`). Splitting those episodes into two halves
+gives an unbiased estimate of two picks a recipe could make within its budget, with one
+half as the validation set and the other as the test set (then the halves swapped, and
+the two estimates averaged):
+
+- **validated mark**: the run's mark with the best validation mean up to the budget,
+  scored on the test half, against the budget's own solution on the same half;
+- **best of two**: two independent runs of half the budget each (two seeds of the same
+  arm at the mark nearest half the budget), the one with the better validation mean,
+  scored on the test half; every pair of the arm's seeds.
+
+A real recipe would draw its validation episodes apart and count them in its budget (10
+episodes a mark: 1 % of 25 000 at a mark every 1 000); this reuses the marks' episodes,
+so it needs no new evaluation. Prints a Markdown table; ``--json FILE`` keeps it.
+Usage (docs/results.md, "Picking the final solution"):
+
+    python tools/selection_from_marks.py experiments/learning/runs/ant-medium/nchl \
+        [--arms es1-reeval,es1-reeval-mean] [--budget 25000] [--json FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+HALVES = ((slice(0, 10), slice(10, 20)), (slice(10, 20), slice(0, 10)))
+
+
+def read_marks(run: Path) -> dict[int, np.ndarray]:
+    """mark -> the 20 held-out episode scores of the run's solution at that mark."""
+    marks: dict[int, np.ndarray] = {}
+    for line in (run / "test_scores.jsonl").read_text().splitlines():
+        if line.strip():
+            rec = json.loads(line)
+            marks[int(rec["mark"])] = np.asarray(rec["scores"], dtype=float)
+    return marks
+
+
+def validated_mark(marks: dict[int, np.ndarray], budget: int) -> tuple[float, float]:
+    """(test mean of the validated mark, test mean of the budget's solution), both halves."""
+    ms = [m for m in sorted(marks) if m <= budget and len(marks[m]) == 20]
+    picked, final = [], []
+    for val, test in HALVES:
+        best = max(ms, key=lambda m: (marks[m][val].mean(), -m))  # ties: the earlier mark
+        picked.append(marks[best][test].mean())
+        final.append(marks[budget][test].mean())
+    return float(np.mean(picked)), float(np.mean(final))
+
+
+def best_of_two(runs: list[dict[int, np.ndarray]], mark: int) -> list[float]:
+    """Test means of the better-validated of each pair of runs at ``mark``, both halves."""
+    at = [r[mark] for r in runs if mark in r and len(r[mark]) == 20]
+    out = []
+    for a, b in itertools.combinations(at, 2):
+        for val, test in HALVES:
+            pick = a if a[val].mean() >= b[val].mean() else b
+            out.append(float(pick[test].mean()))
+    return out
+
+
+def study(root: Path, arms: list[str] | None, budget: int) -> list[dict]:
+    rows = []
+    for arm_dir in sorted(p for p in root.iterdir() if p.is_dir()):
+        if arms and arm_dir.name not in arms:
+            continue
+        runs = [
+            read_marks(d)
+            for d in sorted(arm_dir.glob("seed*"))
+            if (d / "test_scores.jsonl").exists()
+        ]
+        full = [r for r in runs if budget in r]
+        if not full:
+            continue
+        picks = [validated_mark(r, budget) for r in full]
+        half = budget // 2
+        half_mark = min((m for r in runs for m in r), key=lambda m: (abs(m - half), m))
+        pairs = best_of_two(runs, half_mark)
+        rows.append(
+            {
+                "arm": arm_dir.name,
+                "runs": len(full),
+                "final": [p[1] for p in picks],
+                "validated": [p[0] for p in picks],
+                "half_mark": half_mark,
+                "half_runs": sum(half_mark in r for r in runs),
+                "single_at_half": [float(r[half_mark].mean()) for r in runs if half_mark in r],
+                "best_of_two": pairs,
+            }
+        )
+    return rows
+
+
+def _ms(xs: list[float]) -> str:
+    return f"{np.mean(xs):.0f} ± {np.std(xs):.0f}" if len(xs) > 1 else f"{xs[0]:.0f}"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("root", type=Path, help="a task/net directory of runs: ARM/seedK/")
+    ap.add_argument("--arms", default=None, help="comma-separated arm directories (default all)")
+    ap.add_argument("--budget", type=int, default=25_000)
+    ap.add_argument("--json", type=Path, default=None)
+    args = ap.parse_args(argv)
+    if not args.root.is_dir():
+        print(f"selection_from_marks: {args.root} is not a directory", file=sys.stderr)
+        return 2
+    arms = [a.strip() for a in args.arms.split(",")] if args.arms else None
+    rows = study(args.root, arms, args.budget)
+    if not rows:
+        print(f"selection_from_marks: no run in {args.root} reached {args.budget}", file=sys.stderr)
+        return 2
+    print(
+        f"| arm | runs at {args.budget} | budget's solution | validated mark "
+        "| half-budget mark | runs there | one run | best of two |"
+    )
+    print("|---|---:|---:|---:|---:|---:|---:|---:|")
+    for r in rows:
+        two = _ms(r["best_of_two"]) if r["best_of_two"] else "-"
+        print(
+            f"| `{r['arm']}` | {r['runs']} | {_ms(r['final'])} | {_ms(r['validated'])} "
+            f"| {r['half_mark']} | {r['half_runs']} | {_ms(r['single_at_half'])} | {two} |"
+        )
+    if args.json:
+        args.json.write_text(json.dumps(rows, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
