@@ -14,11 +14,20 @@ the two estimates averaged):
 
 A real recipe would draw its validation episodes apart and count them in its budget (10
 episodes a mark: 1 % of 25 000 at a mark every 1 000); this reuses the marks' episodes,
-so it needs no new evaluation. Prints a Markdown table; ``--json FILE`` keeps it.
-Usage (docs/results.md, "Picking the final solution"):
+so it needs no new evaluation.
+
+``--validate M`` does the best-of-two pick with episodes of their own instead: every run's
+kept solution at mark M (``marks/M.policy``) is scored on ``--episodes`` validation
+episodes (seeds of a third stream, apart from the held-out and the zoo's fresh ones), and
+each pair's better-validated run is scored by its full 20 held-out episodes at M.
+
+Prints a Markdown table; ``--json FILE`` keeps it. Usage (docs/results.md, "Picking the
+final solution"):
 
     python tools/selection_from_marks.py experiments/learning/runs/ant-medium/nchl \
         [--arms es1-reeval,es1-reeval-mean] [--budget 25000] [--json FILE]
+    python tools/selection_from_marks.py experiments/learning/runs/ant-medium/nchl \
+        --validate 10000 [--episodes 10] [--workers 2] [--json FILE]
 """
 
 from __future__ import annotations
@@ -98,6 +107,53 @@ def study(root: Path, arms: list[str] | None, budget: int) -> list[dict]:
     return rows
 
 
+def validation_seeds(n: int) -> list[int]:
+    """Ant episodes apart from the held-out (stream key 0) and fresh (key 1) ones."""
+    from wnchl.seeding import STREAM_TEST, seed_for
+
+    return [seed_for(2, STREAM_TEST, k) for k in range(n)]
+
+
+def validated_pairs(root: Path, arms: list[str] | None, mark: int, episodes: int, workers: int):
+    """Per arm: each run's validation mean and held-out mean at ``mark``, and the held-out
+    means of the better-validated run of every pair."""
+    import wnchl
+    from wnchl.evaluate import evaluate_policy
+
+    rows = []
+    for arm_dir in sorted(p for p in root.iterdir() if p.is_dir()):
+        if arms and arm_dir.name not in arms:
+            continue
+        runs = []
+        for d in sorted(arm_dir.glob("seed*")):
+            pol_path = d / "marks" / f"{mark}.policy"
+            held = read_marks(d).get(mark) if (d / "test_scores.jsonl").exists() else None
+            if not pol_path.exists() or held is None:
+                continue
+            pol = wnchl.load_policy(pol_path)
+            task = wnchl.make_task(pol.task)
+            if task.name.startswith("vsr"):
+                raise SystemExit("selection_from_marks: --validate is for Ant runs")
+            val = evaluate_policy(pol, task, validation_seeds(episodes), workers=workers)
+            runs.append(
+                {"run": d.name, "validation": float(val.mean()), "heldout": float(held.mean())}
+            )
+            print(
+                f"  {arm_dir.name} {d.name}: validation {val.mean():.0f}, "
+                f"held-out {held.mean():.0f}",
+                file=sys.stderr,
+                flush=True,
+            )
+        if len(runs) < 2:
+            continue
+        picks = [
+            (a if a["validation"] >= b["validation"] else b)["heldout"]
+            for a, b in itertools.combinations(runs, 2)
+        ]
+        rows.append({"arm": arm_dir.name, "mark": mark, "runs": runs, "best_of_two": picks})
+    return rows
+
+
 def _ms(xs: list[float]) -> str:
     return f"{np.mean(xs):.0f} ± {np.std(xs):.0f}" if len(xs) > 1 else f"{xs[0]:.0f}"
 
@@ -108,11 +164,36 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--arms", default=None, help="comma-separated arm directories (default all)")
     ap.add_argument("--budget", type=int, default=25_000)
     ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--validate", type=int, default=None, metavar="MARK")
+    ap.add_argument("--episodes", type=int, default=10, help="--validate: episodes a run")
+    ap.add_argument("--workers", type=int, default=1)
     args = ap.parse_args(argv)
     if not args.root.is_dir():
         print(f"selection_from_marks: {args.root} is not a directory", file=sys.stderr)
         return 2
     arms = [a.strip() for a in args.arms.split(",")] if args.arms else None
+    if args.validate is not None:
+        vrows = validated_pairs(args.root, arms, args.validate, args.episodes, args.workers)
+        if not vrows:
+            print(
+                f"selection_from_marks: no two runs keep a solution at {args.validate}",
+                file=sys.stderr,
+            )
+            return 2
+        print(
+            f"| arm | runs at {args.validate} | one run (held-out) | better of two by "
+            f"{args.episodes} validation episodes (held-out) | pairs |"
+        )
+        print("|---|---:|---:|---:|---:|")
+        for r in vrows:
+            one = [x["heldout"] for x in r["runs"]]
+            print(
+                f"| `{r['arm']}` | {len(one)} | {_ms(one)} | {_ms(r['best_of_two'])} "
+                f"| {len(r['best_of_two'])} |"
+            )
+        if args.json:
+            args.json.write_text(json.dumps(vrows, indent=1) + "\n")
+        return 0
     rows = study(args.root, arms, args.budget)
     if not rows:
         print(f"selection_from_marks: no run in {args.root} reached {args.budget}", file=sys.stderr)
