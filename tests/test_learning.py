@@ -392,3 +392,6 @@ def test_the_committed_study_queue_runs_end_to_end_at_the_tiny_budget(tmp_path: 
     assert f"| ant-medium | `{win}` | 24 | 5 |" in rq2, rq2  # and at the confirm budget
     for stage in ("screen", "confirm", "transfer"):
         assert (out / f"{stage}.md").exists(), stage
+    # the portfolio step: six recipe runs and the best-of-two table over their pairs
+    assert len(list((out / "portfolio/ant-fast-12500").glob("seed*/recommended.policy"))) == 6
+    assert "| `ant-fast-12500` | 6 |" in (out / "portfolio/best_of_two.md").read_text()

@@ -17,7 +17,8 @@ episodes a mark: 1 % of 25 000 at a mark every 1 000); this reuses the marks' ep
 so it needs no new evaluation.
 
 ``--validate M`` does the best-of-two pick with episodes of their own instead: every run's
-kept solution at mark M (``marks/M.policy``) is scored on ``--episodes`` validation
+kept solution at mark M (``marks/M.policy``; a ``wnchl train --test-every`` run whose
+last mark is M: its ``recommended.policy``) is scored on ``--episodes`` validation
 episodes (seeds of a third stream, apart from the held-out and the zoo's fresh ones), and
 each pair's better-validated run is scored by its full 20 held-out episodes at M.
 
@@ -127,7 +128,12 @@ def validated_pairs(root: Path, arms: list[str] | None, mark: int, episodes: int
         runs = []
         for d in sorted(arm_dir.glob("seed*")):
             pol_path = d / "marks" / f"{mark}.policy"
-            held = read_marks(d).get(mark) if (d / "test_scores.jsonl").exists() else None
+            marks = read_marks(d) if (d / "test_scores.jsonl").exists() else {}
+            held = marks.get(mark)
+            if not pol_path.exists() and held is not None and mark == max(marks):
+                # a `wnchl train --test-every` run keeps no marks/: its last mark is the
+                # state it stopped in, its recommended.policy
+                pol_path = d / "recommended.policy"
             if not pol_path.exists() or held is None:
                 continue
             pol = wnchl.load_policy(pol_path)

@@ -56,6 +56,25 @@ STUDY+=(--progress lines)
 #    seed, so every target has a first figure after ~4 h rather than ant-high's three
 #    seeds alone: --runs N trains seeds 0..N-1 and reuses the finished ones.
 "${STUDY[@]}" --stage transfer --runs 1
+
+# 5b. The goal's next candidate (docs/results.md, "Picking the final solution"): two
+#    searches of 12 500 evaluations, the better kept by 10 validation episodes (24 000 +
+#    20 in all). On the marks on disk two 10k searches scored 950-963 against one 25k
+#    search's 825-848. The recipe, seeds 0-5 to 12 500 (~6 x 30 min), then every pair.
+P=$OUT/portfolio/ant-fast-12500
+PORT=(--recipe ant-fast --max-evals 12500)
+[ "${BUDGET:-study}" = tiny ] && PORT=(--recipe ant-fast --max-evals 16 --pop 4 --parents 1
+  --test-every 8 --test-episodes 2 --max-steps 20)
+for s in 0 1 2 3 4 5; do
+  if [ -f "$P/seed$s/checkpoint.npz" ]; then
+    wnchl train --resume "$P/seed$s" --workers "$W" --progress lines
+  else
+    wnchl train "${PORT[@]}" --seed "$s" --workers "$W" --out "$P/seed$s" --progress lines
+  fi
+done
+python tools/selection_from_marks.py "$OUT/portfolio" --validate "${PORT[3]}" --episodes 10 \
+  --workers "$W" --json "$OUT/portfolio/best_of_two.json" > "$OUT/portfolio/best_of_two.md"
+
 "${STUDY[@]}" --stage transfer --runs 2
 "${STUDY[@]}" --stage transfer
 "${STUDY[@]}" --stage rq2
