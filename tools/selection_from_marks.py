@@ -19,7 +19,7 @@ so it needs no new evaluation.
 ``--validate M`` does the best-of-two pick with episodes of their own instead: every run's
 kept solution at mark M (``marks/M.policy``; a ``wnchl train --test-every`` run whose
 last mark is M: its ``recommended.policy``) is scored on ``--episodes`` validation
-episodes (seeds of a third stream, apart from the held-out and the zoo's fresh ones), and
+episodes (`wnchl pick`'s seeds, apart from the held-out and the zoo's fresh ones), and
 each pair's better-validated run is scored by its full 20 held-out episodes at M.
 
 Prints a Markdown table; ``--json FILE`` keeps it. Usage (docs/results.md, "Picking the
@@ -108,18 +108,12 @@ def study(root: Path, arms: list[str] | None, budget: int) -> list[dict]:
     return rows
 
 
-def validation_seeds(n: int) -> list[int]:
-    """Ant episodes apart from the held-out (stream key 0) and fresh (key 1) ones."""
-    from wnchl.seeding import STREAM_TEST, seed_for
-
-    return [seed_for(2, STREAM_TEST, k) for k in range(n)]
-
-
 def validated_pairs(root: Path, arms: list[str] | None, mark: int, episodes: int, workers: int):
     """Per arm: each run's validation mean and held-out mean at ``mark``, and the held-out
     means of the better-validated run of every pair."""
     import wnchl
     from wnchl.evaluate import evaluate_policy
+    from wnchl.heldout import validation_seeds
 
     rows = []
     for arm_dir in sorted(p for p in root.iterdir() if p.is_dir()):

@@ -35,6 +35,7 @@ COMMANDS = [
     "render",
     "experiment",
     "zoo",
+    "pick",
 ]
 
 

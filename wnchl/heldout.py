@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from wnchl.fileio import atomic_write
-from wnchl.seeding import STREAM_TEST, seed_for
+from wnchl.seeding import STREAM_TEST, STREAM_VALIDATION, seed_for
 
 if TYPE_CHECKING:
     from wnchl.policy import Policy
@@ -53,6 +53,13 @@ def fresh_seeds(n: int) -> list[int]:
     """Seeds of ``n`` Ant episodes that no mark has seen: `wnchl zoo add` scores a
     best-tested solution there, because it was picked on the held-out episodes."""
     return [seed_for(1, STREAM_TEST, k) for k in range(n)]
+
+
+def validation_seeds(n: int, seed: int = 0) -> list[int]:
+    """Seeds of ``n`` validation episodes (``wnchl pick``): a stream of their own, apart
+    from training, ``wnchl eval``, the held-out tests and the fresh episodes, so picking
+    among solutions on them leaves the held-out score of the pick unbiased."""
+    return [seed_for(seed, STREAM_VALIDATION, k) for k in range(n)]
 
 
 def heldout_task(name: str, task_kwargs: dict[str, Any], test: HeldOut) -> tuple[Any, list[int]]:

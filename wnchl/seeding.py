@@ -14,6 +14,7 @@ STREAM_NOISE = 1  # a generation's search noise
 STREAM_EPISODE = 2  # training episode seeds (generation, genome index, episode)
 STREAM_EVAL = 3  # the test rollouts of ``wnchl eval``
 STREAM_TEST = 4  # held-out test episodes of the learning study (never used in training)
+STREAM_VALIDATION = 5  # validation episodes of ``wnchl pick`` (apart from all the above)
 
 
 def rng_for(seed: int, stream: int, *keys: int) -> np.random.Generator:

@@ -59,7 +59,7 @@ STUDY+=(--progress lines)
 
 # 5b. The goal's next candidate (docs/results.md, "Picking the final solution"): two
 #    searches of 12 500 evaluations, the better kept by 10 validation episodes (24 000 +
-#    20 in all). On the marks on disk two 10k searches scored 950-963 against one 25k
+#    20 in all). On the marks on disk two 10k searches scored 956-973 against one 25k
 #    search's 825-848. The recipe, seeds 0-5 to 12 500 (~6 x 30 min), then every pair.
 P=$OUT/portfolio/ant-fast-12500
 PORT=(--recipe ant-fast --max-evals 12500)

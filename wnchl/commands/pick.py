@@ -1,0 +1,130 @@
+"""``wnchl pick``: score several policies on the same validation episodes, keep the best.
+
+Runs of the same recipe under different seeds end far apart on the Ant (a stalled seed
+scores half what a good one does), so two shorter runs and the better of them can beat
+one long run (docs/results.md, "Picking the final solution"). ``pick`` makes that choice
+on episodes of their own: seeds of a validation stream that no training, ``wnchl eval``
+rollout or held-out test uses, the same for every policy. The episodes count as
+evaluations spent on the search; the held-out tests then score the pick fairly.
+
+POLICY is a policy file, a run directory (its ``best.policy``; pass
+``RUN/recommended.policy`` for the run's recommended solution) or ``zoo:NAME``. All must
+be for the same task with the same task options. ``--out FILE`` writes a copy of the
+picked policy file; ties go to the policy named first.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from wnchl.commands.flags import add_json, add_progress, emit_json
+from wnchl.errors import WnchlError
+from wnchl.limits import MAX_EPISODES, check_seed, check_workers, integer
+from wnchl.outputs import check_output_file
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "pick",
+        help="keep the best of several policies on validation episodes",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument(
+        "policies", metavar="POLICY", nargs="+", help="policy files, run dirs or zoo:NAME"
+    )
+    p.add_argument(
+        "--episodes", type=int, default=10, help="validation episodes a policy (default 10)"
+    )
+    p.add_argument("--seed", type=int, default=0, help="seed of the episode seeds (default 0)")
+    p.add_argument("--workers", type=int, default=1, help="local worker processes (1)")
+    p.add_argument("--out", default=None, help="write a copy of the picked policy file here")
+    add_json(p, "the scores and the pick")
+    add_progress(p)
+    p.set_defaults(func=run)
+
+
+def _load(spec: str) -> tuple[Path, Any]:
+    import wnchl
+    from wnchl.zoo import policy_file
+
+    path = policy_file(spec)
+    if not path.exists():
+        raise WnchlError(f"{spec}: no such policy file or run directory")
+    pol = wnchl.load_policy(path)
+    if not pol.task:
+        raise WnchlError(f"{path} does not record its task")
+    return path, pol
+
+
+def run(args: argparse.Namespace) -> int:
+
+    from wnchl.evaluate import evaluate_policy
+    from wnchl.fileio import atomic_write
+    from wnchl.heldout import validation_seeds
+    from wnchl.progress import Progress
+    from wnchl.tasks.base import policy_task_kwargs, task_for_policy
+
+    integer("--episodes", args.episodes, lo=1, hi=MAX_EPISODES)
+    check_workers(args.workers, "--workers")
+    check_seed(args.seed, "--seed")
+    if len(args.policies) < 2:
+        raise WnchlError("pick needs two or more policies to choose from")
+    out = None if args.out is None else check_output_file(args.out, "--out")
+    dest = args.json if args.json in (None, "-") else check_output_file(args.json, "--json")
+    loaded = [_load(s) for s in args.policies]
+    first_path, first = loaded[0]
+    task_name, kwargs = first.task, policy_task_kwargs(first, first.task, {})
+
+    def what(task: str, kw: dict[str, Any]) -> str:
+        return task + "".join(f" {k}={v!r}" for k, v in kw.items())
+
+    for path, pol in loaded[1:]:
+        kw = policy_task_kwargs(pol, pol.task, {})
+        if pol.task != task_name or kw != kwargs:
+            raise WnchlError(
+                f"{path} is for {what(pol.task, kw)}, {first_path} for "
+                f"{what(task_name, kwargs)}: pick compares policies on one task"
+            )
+    seeds = validation_seeds(args.episodes, args.seed)
+    rows = []
+    with Progress(
+        len(seeds) * len(loaded), desc=f"pick {task_name}", unit="ep", mode=args.progress
+    ) as bar:
+        for (path, pol), spec in zip(loaded, args.policies, strict=True):
+            task = task_for_policy(pol, task_name, {})
+            s = evaluate_policy(pol, task, seeds, workers=args.workers, progress=bar)
+            rows.append(
+                {
+                    "policy": spec,
+                    "file": str(path),
+                    "scores": s.tolist(),
+                    "mean": float(s.mean()),
+                    "std": float(s.std()),
+                }
+            )
+    best = max(range(len(rows)), key=lambda i: (rows[i]["mean"], -i))
+    if dest != "-":
+        width = max(len(r["policy"]) for r in rows)
+        for i, r in enumerate(rows):
+            mark = "  <- picked" if i == best else ""
+            print(f"{r['policy']:<{width}}  {r['mean']:10.4g} ± {r['std']:.3g}{mark}")
+        print(f"{task_name}: {len(seeds)} validation episodes a policy (seed {args.seed})")
+    if out is not None:
+        atomic_write(out, Path(rows[best]["file"]).read_bytes())
+        if dest != "-":
+            print(f"picked policy written to {out}")
+    if dest is not None:
+        emit_json(
+            dest,
+            {
+                "task": task_name,
+                "seed": args.seed,
+                "seeds": seeds,
+                "policies": rows,
+                "picked": rows[best]["policy"],
+            },
+        )
+    return 0
