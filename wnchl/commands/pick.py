@@ -47,15 +47,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def _load(spec: str) -> tuple[Path, Any]:
-    import wnchl
-    from wnchl.zoo import policy_file
+    """(file, policy) of a POLICY argument, read as ``wnchl eval`` reads it."""
+    from wnchl.commands.eval import load_agent
+    from wnchl.zoo import policy_file, resolve
 
-    path = policy_file(spec)
-    if not path.exists():
+    path = policy_file(resolve(spec), note=False)
+    if not path.exists():  # also a baseline spec: pick compares policy files
         raise WnchlError(f"{spec}: no such policy file or run directory")
-    pol = wnchl.load_policy(path)
-    if not pol.task:
-        raise WnchlError(f"{path} does not record its task")
+    pol, _ = load_agent(spec, None)
     return path, pol
 
 
