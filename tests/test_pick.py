@@ -36,6 +36,7 @@ def test_pick_keeps_the_best_mean_on_the_validation_episodes(tmp_path: Path, cap
     best = int(np.argmax(means))
     data = json.loads(js.read_text())
     assert data["seeds"] == seeds and data["picked"] == str(paths[best])
+    assert data["evaluations"] == 12  # 4 episodes x 3 policies, spent by the pick
     assert np.allclose([r["mean"] for r in data["policies"]], means, rtol=0, atol=1e-9)
     assert out.read_bytes() == paths[best].read_bytes()
     assert f"{paths[best]}" in [

@@ -110,7 +110,10 @@ def run(args: argparse.Namespace) -> int:
         for i, r in enumerate(rows):
             mark = "  <- picked" if i == best else ""
             print(f"{r['policy']:<{width}}  {r['mean']:10.4g} ± {r['std']:.3g}{mark}")
-        print(f"{task_name}: {len(seeds)} validation episodes a policy (seed {args.seed})")
+        print(
+            f"{task_name}: {len(seeds)} validation episodes a policy (seed {args.seed}), "
+            f"{len(seeds) * len(rows)} in all"
+        )
     if out is not None:
         atomic_write(out, Path(rows[best]["file"]).read_bytes())
         if dest != "-":
@@ -122,6 +125,7 @@ def run(args: argparse.Namespace) -> int:
                 "task": task_name,
                 "seed": args.seed,
                 "seeds": seeds,
+                "evaluations": len(seeds) * len(rows),  # episodes the pick spent
                 "policies": rows,
                 "picked": rows[best]["policy"],
             },
