@@ -59,7 +59,6 @@ def _load(spec: str) -> tuple[Path, Any]:
 
 
 def run(args: argparse.Namespace) -> int:
-
     from wnchl.evaluate import evaluate_policy
     from wnchl.fileio import atomic_write
     from wnchl.heldout import validation_seeds
