@@ -69,7 +69,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"ant_episode_causes: {args.policy} is not an Ant policy", file=sys.stderr)
         return 2
     rows = [describe(pol, s) for s in heldout_seeds(args.episodes)]
-    cols = "episode | score | steps | end | x (m) | heading sin at end | max abs w @100 | saturated @100"
+    cols = "episode | score | steps | end | x (m) | heading sin at end"
+    cols += " | max abs w @100 | saturated @100"
     print(f"| {cols} |")
     print("|---:|---:|---:|---|---:|---:|---:|---:|")
     for k, r in enumerate(rows):
