@@ -40,7 +40,10 @@ def test_validated_mark_and_best_of_two_use_one_half_to_pick_and_the_other_to_sc
     # half 1 validates -> mark 2, tested on half 2: 10; half 2 validates -> mark 1, tested: 0
     assert sel.validated_mark(m0, 4) == (5.0, 25.0)
     # at mark 2: half 1 picks seed1 (100 > 40) -> 0; half 2 picks seed0 (10 > 0) -> 40
-    assert sel.best_of_two([m0, sel.read_marks(tmp_path / "arm/seed1")], 2) == [0.0, 40.0]
+    m1 = sel.read_marks(tmp_path / "arm/seed1")
+    assert sel.best_of_two([m0, m1], 2) == [0.0, 40.0]
+    assert sel.best_of_k([m0, m1], 2, 2) == [0.0, 40.0] and sel.best_of_k([m0, m1], 2, 3) == []
+    assert sel.nearest_mark([m0, m1], 4 / 3) == 1  # at or below the budget's third
     assert sel.main([str(tmp_path), "--budget", "4"]) == 0
     row = capsys.readouterr().out.splitlines()[-1]
     assert row.startswith("| `arm` | 2 |") and "| 2 | 2 |" in row  # half of 4 is mark 2

@@ -10,7 +10,8 @@ the two estimates averaged):
   scored on the test half, against the budget's own solution on the same half;
 - **best of two**: two independent runs of half the budget each (two seeds of the same
   arm at the mark nearest half the budget), the one with the better validation mean,
-  scored on the test half; every pair of the arm's seeds.
+  scored on the test half; every pair of the arm's seeds. A second table does the same
+  for k = 2, 3, 4 runs of a k-th of the budget each.
 
 A real recipe would draw its validation episodes apart and count them in its budget (10
 episodes a mark: 1 % of 25 000 at a mark every 1 000); this reuses the marks' episodes,
@@ -65,15 +66,27 @@ def validated_mark(marks: dict[int, np.ndarray], budget: int) -> tuple[float, fl
     return float(np.mean(picked)), float(np.mean(final))
 
 
-def best_of_two(runs: list[dict[int, np.ndarray]], mark: int) -> list[float]:
-    """Test means of the better-validated of each pair of runs at ``mark``, both halves."""
+def best_of_k(runs: list[dict[int, np.ndarray]], mark: int, k: int) -> list[float]:
+    """Test means of the best-validated of every k runs at ``mark``, both halves (ties:
+    the first run)."""
     at = [r[mark] for r in runs if mark in r and len(r[mark]) == 20]
     out = []
-    for a, b in itertools.combinations(at, 2):
+    for group in itertools.combinations(at, k):
         for val, test in HALVES:
-            pick = a if a[val].mean() >= b[val].mean() else b
+            pick = max(group, key=lambda a: a[val].mean())
             out.append(float(pick[test].mean()))
     return out
+
+
+def best_of_two(runs: list[dict[int, np.ndarray]], mark: int) -> list[float]:
+    """Test means of the better-validated of each pair of runs at ``mark``, both halves."""
+    return best_of_k(runs, mark, 2)
+
+
+def nearest_mark(runs: list[dict[int, np.ndarray]], target: float) -> int:
+    """The latest mark at or below ``target`` (k runs of it stay within the budget)."""
+    marks = {m for r in runs for m in r}
+    return max((m for m in marks if m <= target), default=min(marks))
 
 
 def study(root: Path, arms: list[str] | None, budget: int) -> list[dict]:
@@ -90,9 +103,13 @@ def study(root: Path, arms: list[str] | None, budget: int) -> list[dict]:
         if not full:
             continue
         picks = [validated_mark(r, budget) for r in full]
-        half = budget // 2
-        half_mark = min((m for r in runs for m in r), key=lambda m: (abs(m - half), m))
+        half_mark = nearest_mark(runs, budget / 2)
         pairs = best_of_two(runs, half_mark)
+        groups = []
+        for k in (2, 3, 4):  # k runs of budget / k each, the best-validated kept
+            mark = nearest_mark(runs, budget / k)
+            if sum(mark in r for r in runs) >= k:
+                groups.append({"k": k, "mark": mark, "scores": best_of_k(runs, mark, k)})
         rows.append(
             {
                 "arm": arm_dir.name,
@@ -103,6 +120,7 @@ def study(root: Path, arms: list[str] | None, budget: int) -> list[dict]:
                 "half_runs": sum(half_mark in r for r in runs),
                 "single_at_half": [float(r[half_mark].mean()) for r in runs if half_mark in r],
                 "best_of_two": pairs,
+                "best_of_k": groups,
             }
         )
     return rows
@@ -209,6 +227,15 @@ def main(argv: list[str] | None = None) -> int:
             f"| `{r['arm']}` | {r['runs']} | {_ms(r['final'])} | {_ms(r['validated'])} "
             f"| {r['half_mark']} | {r['half_runs']} | {_ms(r['single_at_half'])} | {two} |"
         )
+    print()
+    print("| arm | k runs | at mark | evaluations | best-validated of k |")
+    print("|---|---:|---:|---:|---:|")
+    for r in rows:
+        for g in r["best_of_k"]:
+            print(
+                f"| `{r['arm']}` | {g['k']} | {g['mark']} | {g['k'] * g['mark']} "
+                f"| {_ms(g['scores'])} |"
+            )
     if args.json:
         args.json.write_text(json.dumps(rows, indent=1) + "\n")
     return 0
