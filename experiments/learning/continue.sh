@@ -51,16 +51,11 @@ STUDY+=(--progress lines)
 #    ~3 x 55 min.
 "${STUDY[@]}" --stage confirm --arms es1-reeval-mean-decay
 
-# 5. Transfer: the confirm winner on ant-high, both WNcHL M_w = 2 nets (3 seeds to 25k)
-#    and the two VSR presets (3 seeds to 5k); then RQ2 over everything on disk. Seed by
-#    seed, so every target has a first figure after ~4 h rather than ant-high's three
-#    seeds alone: --runs N trains seeds 0..N-1 and reuses the finished ones.
-"${STUDY[@]}" --stage transfer --runs 1
-
-# 5b. The goal's next candidate (docs/results.md, "Picking the final solution"): two
-#    searches of 12 500 evaluations, the better kept by 10 validation episodes (24 000 +
-#    20 in all). On the marks on disk two 10k searches scored 956-973 against one 25k
-#    search's 825-848. The recipe, seeds 0-5 to 12 500 (~6 x 30 min), then every pair.
+# 5a. The goal's next candidate (docs/results.md, "Picking the final solution"), ahead of
+#    transfer as it may meet the goal: two searches of 12 500 evaluations, the better kept
+#    by 10 validation episodes (~25 000 in all). On the marks on disk two 10k searches
+#    scored 956-973 against one 25k search's 825-848. The recipe, seeds 0-5 to 12 500
+#    (~6 x 30 min), then every pair.
 P=$OUT/portfolio/ant-fast-12500
 PORT=(--recipe ant-fast --max-evals 12500)
 [ "${BUDGET:-study}" = tiny ] && PORT=(--recipe ant-fast --max-evals 16 --pop 4 --parents 1
@@ -74,6 +69,12 @@ for s in 0 1 2 3 4 5; do
 done
 python tools/selection_from_marks.py "$OUT/portfolio" --validate "${PORT[3]}" --episodes 10 \
   --workers "$W" --json "$OUT/portfolio/best_of_two.json" > "$OUT/portfolio/best_of_two.md"
+
+# 5. Transfer: the confirm winner on ant-high, both WNcHL M_w = 2 nets (3 seeds to 25k) and
+#    the two VSR presets (3 seeds to 5k); then RQ2 over everything on disk. Seed by
+#    seed, so every target has a first figure after ~4 h rather than ant-high's three
+#    seeds alone: --runs N trains seeds 0..N-1 and reuses the finished ones.
+"${STUDY[@]}" --stage transfer --runs 1
 
 "${STUDY[@]}" --stage transfer --runs 2
 "${STUDY[@]}" --stage transfer
