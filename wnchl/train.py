@@ -42,6 +42,7 @@ from wnchl.limits import (
 )
 from wnchl.nets import table_to_genome
 from wnchl.parallel import BACKENDS, make_backend
+from wnchl.portfolio import KEYS as PORTFOLIO_KEYS
 from wnchl.rundir import (  # noqa: F401 - the run file names are part of this module's API
     BEST,
     CHECKPOINT,
@@ -287,8 +288,8 @@ def load_config_file(path: str | os.PathLike) -> dict[str, Any]:
         raise ConfigError(f"{p}: invalid config file ({why})") from None
     if not isinstance(data, dict):
         raise ConfigError(f"{p}: a config file must hold a table of keys")
-    for key in data:  # check now so the message names the file
-        if key not in _FIELDS:
+    for key in data:  # check now so the message names the file (a portfolio's keys too)
+        if key not in _FIELDS and key not in PORTFOLIO_KEYS:
             close = difflib.get_close_matches(key, list(_FIELDS), n=1)
             hint = f" (did you mean {close[0]!r}?)" if close else ""
             raise ConfigError(f"{p}: unknown key {key!r}{hint}")

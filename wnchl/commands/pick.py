@@ -59,11 +59,8 @@ def _load(spec: str) -> tuple[Path, Any]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from wnchl.evaluate import evaluate_policy
     from wnchl.fileio import atomic_write
-    from wnchl.heldout import validation_seeds
-    from wnchl.progress import Progress
-    from wnchl.tasks.base import policy_task_kwargs, task_for_policy
+    from wnchl.selection import pick_table, validation_pick
 
     integer("--episodes", args.episodes, lo=1, hi=MAX_EPISODES)
     check_workers(args.workers, "--workers")
@@ -73,60 +70,24 @@ def run(args: argparse.Namespace) -> int:
     out = None if args.out is None else check_output_file(args.out, "--out")
     dest = args.json if args.json in (None, "-") else check_output_file(args.json, "--json")
     loaded = [_load(s) for s in args.policies]
-    first_path, first = loaded[0]
-    task_name, kwargs = first.task, policy_task_kwargs(first, first.task, {})
-
-    def what(task: str, kw: dict[str, Any]) -> str:
-        return task + "".join(f" {k}={v!r}" for k, v in kw.items())
-
-    for path, pol in loaded[1:]:
-        kw = policy_task_kwargs(pol, pol.task, {})
-        if pol.task != task_name or kw != kwargs:
-            raise WnchlError(
-                f"{path} is for {what(pol.task, kw)}, {first_path} for "
-                f"{what(task_name, kwargs)}: pick compares policies on one task"
-            )
-    seeds = validation_seeds(args.episodes, args.seed)
-    rows = []
-    with Progress(
-        len(seeds) * len(loaded), desc=f"pick {task_name}", unit="ep", mode=args.progress
-    ) as bar:
-        for (path, pol), spec in zip(loaded, args.policies, strict=True):
-            task = task_for_policy(pol, task_name, {})
-            s = evaluate_policy(pol, task, seeds, workers=args.workers, progress=bar)
-            rows.append(
-                {
-                    "policy": spec,
-                    "file": str(path),
-                    "scores": s.tolist(),
-                    "mean": float(s.mean()),
-                    "std": float(s.std()),
-                }
-            )
-    best = max(range(len(rows)), key=lambda i: (rows[i]["mean"], -i))
+    result = validation_pick(
+        [(str(path), pol) for path, pol in loaded],
+        episodes=args.episodes,
+        seed=args.seed,
+        workers=args.workers,
+        progress=args.progress,
+    )
+    best = result.pop("picked_index")
+    for row, spec, (path, _) in zip(result["policies"], args.policies, loaded, strict=True):
+        row["policy"], row["file"] = spec, str(path)
+    result["picked"] = args.policies[best]
     if dest != "-":
-        width = max(len(r["policy"]) for r in rows)
-        for i, r in enumerate(rows):
-            mark = "  <- picked" if i == best else ""
-            print(f"{r['policy']:<{width}}  {r['mean']:10.4g} ± {r['std']:.3g}{mark}")
-        print(
-            f"{task_name}: {len(seeds)} validation episodes a policy (seed {args.seed}), "
-            f"{len(seeds) * len(rows)} in all"
-        )
+        for line in pick_table({**result, "picked_index": best}):
+            print(line)
     if out is not None:
-        atomic_write(out, Path(rows[best]["file"]).read_bytes())
+        atomic_write(out, loaded[best][0].read_bytes())
         if dest != "-":
             print(f"picked policy written to {out}")
     if dest is not None:
-        emit_json(
-            dest,
-            {
-                "task": task_name,
-                "seed": args.seed,
-                "seeds": seeds,
-                "evaluations": len(seeds) * len(rows),  # episodes the pick spent
-                "policies": rows,
-                "picked": rows[best]["policy"],
-            },
-        )
+        emit_json(dest, result)
     return 0

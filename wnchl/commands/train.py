@@ -19,7 +19,7 @@ from wnchl.es import STRATEGIES
 from wnchl.heldout import BEST_TESTED
 from wnchl.parallel import BACKENDS
 from wnchl.rundir import RECOMMENDED
-from wnchl.train import load_config_file, make_config, resume, train
+from wnchl.train import PORTFOLIO_KEYS, load_config_file, make_config, resume, train
 from wnchl.vocab import (
     ACTIVATION_DTYPES,
     ARITHMETICS,
@@ -135,6 +135,22 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="start from a shipped recipe, e.g. ant-fast (`--recipe list` shows them)",
     )
     p.add_argument("--resume", metavar="RUN_DIR", help="continue the run in RUN_DIR exactly")
+    p.add_argument(
+        "--portfolio",
+        type=int,
+        default=None,
+        metavar="K",
+        help="run K searches (seeds K·seed .. K·seed+K-1) that share --max-evals, and keep "
+        "the best on validation episodes: OUT/search<i>/, OUT/pick.json, "
+        "OUT/recommended.policy",
+    )
+    p.add_argument(
+        "--pick-episodes",
+        type=int,
+        default=None,
+        metavar="N",
+        help="--portfolio: validation episodes a search's solution plays (10; in the budget)",
+    )
     for flag, typ, help_ in _FLAGS:
         p.add_argument(flag, type=typ, default=None, help=help_, choices=_CHOICES.get(flag))
     p.add_argument(
@@ -209,11 +225,21 @@ def _merge(base: dict[str, Any], top: dict[str, Any]) -> dict[str, Any]:
 def run(args: argparse.Namespace) -> int:
     if args.recipe == "list":
         return _list_recipes()
+    from wnchl import portfolio
+
     flags = cli_values(args)
+    several = {k: getattr(args, k) for k in PORTFOLIO_KEYS if getattr(args, k) is not None}
     if args.resume:
         if args.config or args.recipe:
             which = "--config" if args.config else "--recipe"
             raise ConfigError(f"--resume takes its settings from the run; drop {which}")
+        if portfolio.is_portfolio(args.resume):
+            flags.update(several)  # refused: a portfolio keeps its searches
+            return _report_portfolio(
+                portfolio.resume_portfolio(args.resume, overrides=flags, progress=args.progress)
+            )
+        if several:
+            raise ConfigError(f"{args.resume} is a single run, not a portfolio; drop --portfolio")
         result = resume(args.resume, overrides=flags, progress=args.progress)
     else:
         values: dict[str, Any] = {}
@@ -223,9 +249,19 @@ def run(args: argparse.Namespace) -> int:
             values = load_recipe(args.recipe)
         if args.config:
             values = _merge(values, load_config_file(args.config))
-        values = _merge(values, flags)
+        values = _merge(values, {**flags, **several})
+        several = {k: values.pop(k) for k in PORTFOLIO_KEYS if k in values}
         source = args.config or (f"recipe {args.recipe}" if args.recipe else "command line")
         cfg = make_config(values, source=source)
+        if "portfolio" in several:
+            episodes = several.get("pick_episodes", portfolio.DEFAULT_PICK_EPISODES)
+            return _report_portfolio(
+                portfolio.train_portfolio(
+                    cfg, several["portfolio"], episodes, progress=args.progress
+                )
+            )
+        if several:
+            raise ConfigError("pick_episodes goes with --portfolio K")
         result = train(cfg, progress=args.progress)
     if result.interrupted:
         print(
@@ -247,6 +283,38 @@ def run(args: argparse.Namespace) -> int:
     tested = result.run_dir / BEST_TESTED
     if tested.exists():
         print(_best_tested_line(tested))
+    return 0
+
+
+def _report_portfolio(result: Any) -> int:
+    """The portfolio's outcome: how to go on, or its pick and what it spent."""
+    from wnchl.heldout import read_scores
+    from wnchl.rundir import RECOMMENDED
+    from wnchl.selection import pick_table
+
+    if result.interrupted:
+        print(
+            f"interrupted in search {len(result.searches) - 1}; its checkpoint is written. "
+            f"Continue with: wnchl train --resume {result.run_dir}",
+            file=sys.stderr,
+        )
+        return 130
+    pick = result.pick
+    for line in pick_table(pick):
+        print(line)
+    chosen = result.run_dir / pick["picked"]
+    scores = read_scores(chosen)
+    if scores:  # the searches' own held-out tests, at its last mark
+        last = scores[max(scores)]
+        print(
+            f"{pick['picked']}'s held-out test at {last['mark']} evaluations: "
+            f"{last['mean']:.1f} ± {last['std']:.1f} over {len(last['scores'])} episodes"
+        )
+    print(
+        f"done: {len(result.searches)} searches, {pick['search_evaluations']} evaluations "
+        f"+ {pick['evaluations']} for the pick = {pick['total_evaluations']}; "
+        f"recommended solution ({pick['picked']}'s): {result.run_dir / RECOMMENDED}"
+    )
     return 0
 
 

@@ -82,12 +82,23 @@ def resolve(spec: str) -> str:
 
 
 def policy_file(spec: str, *, note: bool = True) -> Path:
-    """A POLICY argument's file: a policy file, a run directory's best.policy, or zoo:NAME.
+    """A POLICY argument's file: a policy file, a run directory's best.policy (a
+    portfolio's picked recommended.policy), or zoo:NAME.
     ``note``: say so on stderr when the directory's held-out tests picked another file."""
     from wnchl.heldout import BEST_TESTED
 
     path = Path(resolve(spec))
     if path.is_dir():
+        from wnchl.portfolio import MANIFEST
+        from wnchl.rundir import RECOMMENDED
+
+        if (path / MANIFEST).exists():  # a portfolio: its pick
+            if (path / RECOMMENDED).exists():
+                return path / RECOMMENDED
+            raise WnchlError(
+                f"{path}: a portfolio that has not picked its solution yet; "
+                f"finish it with: wnchl train --resume {path}"
+            )
         if (path / "best.policy").exists():
             if note and (path / BEST_TESTED).exists():  # the pick a user likely wants
                 print(

@@ -1,0 +1,145 @@
+"""``wnchl train --portfolio K``: K searches that are the runs of their seeds, the best
+kept on validation episodes, and a stop anywhere that a resume finishes the same."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+from test_es_toytask import register_toy
+from test_rundir import _in_child, _strip
+
+import wnchl
+from wnchl import portfolio
+from wnchl.cli import main
+from wnchl.heldout import validation_seeds
+from wnchl.rundir import CRASH_EXIT, RECOMMENDED
+from wnchl.train import make_config, read_log, train
+
+register_toy()
+
+
+def _cfg(out: Path, **kw):
+    base = dict(
+        task="toy-target",
+        model="nchl",
+        es="es1",
+        pop=6,
+        elite_reeval=True,
+        max_steps=12,
+        max_evals=80,
+        seed=1,
+        out=str(out),
+        plugins=["test_es_toytask"],
+    )
+    return make_config({**base, **kw})
+
+
+def _genome(path: Path) -> np.ndarray:
+    return wnchl.load_policy(path).rules
+
+
+def test_searches_are_their_seeds_runs_and_the_pick_is_the_best_validated(tmp_path: Path):
+    root = tmp_path / "pf"
+    res = portfolio.train_portfolio(_cfg(root), 3, 4, progress="off")
+    assert not res.interrupted
+    share = (80 - 3 * 4) // 3  # the budget less the pick's episodes, shared out
+    manifest = json.loads((root / portfolio.MANIFEST).read_text())
+    assert manifest["search_evals"] == share and manifest["search_seeds"] == [3, 4, 5]
+    spent = 0
+    for i in range(3):  # search i is the plain run of seed 3·1 + i at the share
+        ref = tmp_path / f"ref{i}"
+        train(_cfg(ref, seed=3 + i, max_evals=share), progress="off")
+        got = root / f"search{i}"
+        assert _strip(read_log(got)) == _strip(read_log(ref))
+        assert np.array_equal(_genome(got / RECOMMENDED), _genome(ref / RECOMMENDED))
+        spent += read_log(ref)[-1]["evaluations"]
+    # The pick, by hand: each search's recommended solution on the portfolio seed's
+    # validation episodes, the best mean kept.
+    task = wnchl.make_task("toy-target")
+    seeds = validation_seeds(4, 1)
+    means = [
+        np.mean(
+            [
+                wnchl.rollout(
+                    wnchl.load_policy(root / f"search{i}" / RECOMMENDED), task, seed=s, max_steps=12
+                )
+                for s in seeds
+            ]
+        )
+        for i in range(3)
+    ]
+    best = int(np.argmax(means))
+    pick = json.loads((root / portfolio.PICK).read_text())
+    assert pick["picked"] == f"search{best}" and pick["seeds"] == seeds
+    assert np.allclose([r["mean"] for r in pick["policies"]], means, rtol=0, atol=1e-12)
+    assert pick["search_evaluations"] == spent and pick["total_evaluations"] == spent + 12
+    assert pick["total_evaluations"] <= 80  # the searches and the pick within the budget
+    assert (root / RECOMMENDED).read_bytes() == (root / f"search{best}" / RECOMMENDED).read_bytes()
+    # Wherever a policy path goes, the portfolio directory means its pick.
+    from wnchl.zoo import policy_file
+
+    assert policy_file(str(root)) == root / RECOMMENDED
+
+
+def test_a_kill_at_every_write_leaves_a_portfolio_that_resumes_to_the_same_pick(tmp_path: Path):
+    ref = tmp_path / "ref"
+    portfolio.train_portfolio(_cfg(ref, max_evals=40), 2, 2, progress="off")
+    want = json.loads((ref / portfolio.PICK).read_text())
+    points = 0
+    for k in range(1, 200):
+        root = tmp_path / f"k{k}"
+        code = _in_child(
+            lambda r=root: portfolio.train_portfolio(_cfg(r, max_evals=40), 2, 2, progress="off"),
+            crash_at=k,
+        )
+        if code == 0:  # fewer than k writes: every crash point was visited
+            break
+        assert code == CRASH_EXIT
+        points += 1
+        if portfolio.is_portfolio(root):  # what a user does: resume, else start again
+            portfolio.resume_portfolio(root, progress="off")
+        else:
+            portfolio.train_portfolio(_cfg(root, max_evals=40), 2, 2, progress="off")
+        got = json.loads((root / portfolio.PICK).read_text())
+        assert got == want, k
+        assert (root / RECOMMENDED).read_bytes() == (ref / RECOMMENDED).read_bytes()
+        for i in range(2):
+            assert _strip(read_log(root / f"search{i}")) == _strip(read_log(ref / f"search{i}"))
+    assert points >= 10  # the manifest, both searches' writes, the pick's two files
+
+
+def test_the_cli_runs_resumes_and_refuses_a_portfolio_in_one_line(tmp_path: Path, capsys):
+    root = tmp_path / "pf"
+    conf = tmp_path / "run.toml"  # a config file (or a recipe) may ask for a portfolio
+    conf.write_text(
+        'task = "toy-target"\nes = "es1"\npop = 6\nmax_steps = 12\nmax_evals = 40\n'
+        'plugins = ["test_es_toytask"]\nportfolio = 2\npick_episodes = 2\n'
+    )
+    args = ["train", "--config", str(conf), "--out", str(root), "--progress", "off"]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert "<- picked" in out and "+ 4 for the pick" in out
+    assert main(["train", "--resume", str(root), "--progress", "off", "--workers", "2"]) == 0
+    assert out.splitlines()[-1] == capsys.readouterr().out.splitlines()[-1]  # the same pick
+    for bad, why in [
+        (["train", "--resume", str(root), "--max-evals", "90"], "cannot change 'max_evals'"),
+        (["train", "--resume", str(root), "--portfolio", "3"], "cannot change 'portfolio'"),
+        (["train", "--resume", str(root / "search0"), "--portfolio", "2"], "not a portfolio"),
+        (args, "exists and is not empty; continue it with: wnchl train --resume"),
+        ([*args[:4], str(tmp_path / "b"), "--max-evals", "3"], "leaves nothing for 2"),
+        ([*args[:4], str(tmp_path / "b"), "--portfolio", "1"], "portfolio must be an integer"),
+        (
+            ["train", "--task", "toy-target", "--portfolio", "2", "--out", str(tmp_path / "c")],
+            "give it as --max-evals",
+        ),
+        (
+            ["train", "--task", "toy-target", "--pick-episodes", "3", "--max-evals", "30"],
+            "pick_episodes goes with --portfolio",
+        ),
+    ]:
+        assert main(bad) == 2, bad
+        err = capsys.readouterr().err.strip()
+        assert why in err and len(err.splitlines()) == 1, err
+    assert not (tmp_path / "b").exists() and not (tmp_path / "c").exists()
