@@ -395,3 +395,17 @@ def test_the_committed_study_queue_runs_end_to_end_at_the_tiny_budget(tmp_path: 
     # the portfolio step: six recipe runs and the best-of-two table over their pairs
     assert len(list((out / "portfolio/ant-fast-12500").glob("seed*/recommended.policy"))) == 6
     assert "| `ant-fast-12500` | 6 |" in (out / "portfolio/best_of_two.md").read_text()
+    # Its pairs (2s, 2s + 1) are picked as `train --portfolio 2 --seed s` picks: seed 1's
+    # portfolio runs the same two searches (16 evaluations each after its 2 x 10
+    # validation episodes) and keeps the one the table's second portfolio keeps.
+    pf = tmp_path / "pf"
+    tiny = ["--pop", "4", "--parents", "1", "--test-every", "8", "--test-episodes", "2"]
+    cmd = ["train", "--recipe", "ant-fast", "--max-evals", "52", *tiny, "--max-steps", "20"]
+    assert (
+        main([*cmd, "--portfolio", "2", "--seed", "1", "--out", str(pf), "--progress", "off"]) == 0
+    )
+    picked = json.loads((pf / "pick.json").read_text())["picked"]
+    held = read_scores(pf / picked)
+    table = json.loads((out / "portfolio/best_of_two.json").read_text())[0]
+    assert len(table["portfolio"]) == 3
+    assert table["portfolio"][1] == held[max(held)]["mean"]

@@ -21,7 +21,10 @@ so it needs no new evaluation.
 kept solution at mark M (``marks/M.policy``; a ``wnchl train --test-every`` run whose
 last mark is M: its ``recommended.policy``) is scored on ``--episodes`` validation
 episodes (`wnchl pick`'s seeds, apart from the held-out and the zoo's fresh ones), and
-each pair's better-validated run is scored by its full 20 held-out episodes at M.
+each pair's better-validated run is scored by its full 20 held-out episodes at M. Runs
+``seed2s`` and ``seed2s+1`` are also picked as ``wnchl train --portfolio 2 --seed s``
+picks its two searches (the same runs, on seed s's validation episodes): the
+"portfolios" column.
 
 Prints a Markdown table; ``--json FILE`` keeps it. Usage (docs/results.md, "Picking the
 final solution"):
@@ -152,10 +155,20 @@ def validated_pairs(root: Path, arms: list[str] | None, mark: int, episodes: int
             task = wnchl.make_task(pol.task)
             if task.name.startswith("vsr"):
                 raise SystemExit("selection_from_marks: --validate is for Ant runs")
-            val = evaluate_policy(pol, task, validation_seeds(episodes), workers=workers)
-            runs.append(
-                {"run": d.name, "validation": float(val.mean()), "heldout": float(held.mean())}
+            conf = d / "config.json"  # a `wnchl train` run: its episodes' length
+            steps = json.loads(conf.read_text()).get("max_steps") if conf.exists() else None
+            val = evaluate_policy(
+                pol, task, validation_seeds(episodes), workers=workers, max_steps=steps
             )
+            run = {"run": d.name, "validation": float(val.mean()), "heldout": float(held.mean())}
+            j = int(d.name[4:]) if d.name[4:].isdigit() else None
+            if j is not None:  # as search j % 2 of `train --portfolio 2 --seed j // 2`
+                own = val if j // 2 == 0 else None
+                if own is None:
+                    seeds = validation_seeds(episodes, j // 2)
+                    own = evaluate_policy(pol, task, seeds, workers=workers, max_steps=steps)
+                run["seed"], run["portfolio_validation"] = j, float(own.mean())
+            runs.append(run)
             print(
                 f"  {arm_dir.name} {d.name}: validation {val.mean():.0f}, "
                 f"held-out {held.mean():.0f}",
@@ -168,7 +181,24 @@ def validated_pairs(root: Path, arms: list[str] | None, mark: int, episodes: int
             (a if a["validation"] >= b["validation"] else b)["heldout"]
             for a, b in itertools.combinations(runs, 2)
         ]
-        rows.append({"arm": arm_dir.name, "mark": mark, "runs": runs, "best_of_two": picks})
+        by_seed = {r["seed"]: r for r in runs if "seed" in r}
+        portfolios = [  # pairs (2s, 2s + 1) picked on seed s's episodes; ties to the first
+            (a if a["portfolio_validation"] >= b["portfolio_validation"] else b)["heldout"]
+            for a, b in (
+                (by_seed[2 * s], by_seed[2 * s + 1])
+                for s in range(len(by_seed))
+                if 2 * s in by_seed and 2 * s + 1 in by_seed
+            )
+        ]
+        rows.append(
+            {
+                "arm": arm_dir.name,
+                "mark": mark,
+                "runs": runs,
+                "best_of_two": picks,
+                "portfolio": portfolios,
+            }
+        )
     return rows
 
 
@@ -200,14 +230,16 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         print(
             f"| arm | runs at {args.validate} | one run (held-out) | better of two by "
-            f"{args.episodes} validation episodes (held-out) | pairs |"
+            f"{args.episodes} validation episodes (held-out) | pairs | as `--portfolio 2` "
+            "(seeds 2s, 2s+1; held-out) | portfolios |"
         )
-        print("|---|---:|---:|---:|---:|")
+        print("|---|---:|---:|---:|---:|---:|---:|")
         for r in vrows:
             one = [x["heldout"] for x in r["runs"]]
+            pf = _ms(r["portfolio"]) if r["portfolio"] else "-"
             print(
                 f"| `{r['arm']}` | {len(one)} | {_ms(one)} | {_ms(r['best_of_two'])} "
-                f"| {len(r['best_of_two'])} |"
+                f"| {len(r['best_of_two'])} | {pf} | {len(r['portfolio'])} |"
             )
         if args.json:
             args.json.write_text(json.dumps(vrows, indent=1) + "\n")
