@@ -143,3 +143,28 @@ def test_the_cli_runs_resumes_and_refuses_a_portfolio_in_one_line(tmp_path: Path
         err = capsys.readouterr().err.strip()
         assert why in err and len(err.splitlines()) == 1, err
     assert not (tmp_path / "b").exists() and not (tmp_path / "c").exists()
+
+
+def test_zoo_add_of_a_portfolio_takes_its_pick_and_counts_every_search(
+    tmp_path: Path, monkeypatch, capsys
+):
+    from wnchl import zoo
+    from wnchl.evaluate import evaluate_policy
+    from wnchl.experiments.marks import fresh_seeds
+
+    zdir = tmp_path / "zoo"
+    zdir.mkdir()
+    monkeypatch.setattr(zoo, "ZOO_DIR", zdir)
+    root = tmp_path / "pf"
+    res = portfolio.train_portfolio(_cfg(root, max_evals=40), 2, 2, progress="off")
+    assert main(["zoo", "add", "toy-pf", str(root), "--fresh", "3"]) == 0
+    assert "of 2 searches" in capsys.readouterr().out
+    (e,) = zoo.entries()
+    assert e["evaluations"] == res.pick["total_evaluations"] <= 40
+    pick = wnchl.load_policy(root / RECOMMENDED)
+    want = evaluate_policy(pick, wnchl.make_task("toy-target"), fresh_seeds(3))
+    assert (e["test_mean"], e["test_std"]) == (float(want.mean()), float(want.std()))
+    assert main(["zoo", "add", "toy-pf2", str(root), "--fresh", "0"]) == 2
+    (root / portfolio.PICK).unlink()
+    assert main(["zoo", "add", "toy-pf3", str(root)]) == 2
+    assert "has not picked yet" in capsys.readouterr().err

@@ -11,7 +11,9 @@ mark has seen (``--fresh 0``: the mark's own score). A VSR episode is determinis
 its validation terrains, so a VSR entry keeps the mark's score.
 
 A ``wnchl train`` run (no held-out marks) adds its recommended solution, scored on
-``--fresh N`` episodes (Ant: the same fresh seeds; VSR: the first N validation terrains).
+``--fresh N`` episodes (Ant: the same fresh seeds; VSR: the first N validation terrains);
+a ``--portfolio`` directory adds its pick the same way, with every search's evaluations
+and the pick's.
 Its ``evaluations`` count the run's and, for a warm start (``--init-policy``), those
 that found the start, when its file records them.
 """
@@ -64,6 +66,10 @@ def _add(args: argparse.Namespace) -> int:
     # The name and the place first: scoring afresh can take minutes.
     zoo.check_add(args.name, Path(args.dir) if args.dir else None, replace=args.replace)
     run = Path(args.run_dir)
+    from wnchl.portfolio import is_portfolio
+
+    if is_portfolio(run):
+        return _add_portfolio(args, run)
     scores = read_scores(run)
     if not scores and (run / "config.json").exists() and (run / "checkpoint.npz").exists():
         return _add_train_run(args, run)
@@ -122,6 +128,27 @@ def _add_train_run(args: argparse.Namespace, run: Path) -> int:
     what = f"{evaluations} evaluations" + (f" after a start found in {before}" if start else "")
     print(f"zoo add: {what}; {mean:.1f} ± {std:.1f} on {episodes} fresh episodes")
     return _index(args, source, cfg, evaluations + before, (mean, std, episodes), start)
+
+
+def _add_portfolio(args: argparse.Namespace, root: Path) -> int:
+    """``zoo add`` of a ``wnchl train --portfolio`` directory: its pick, scored afresh,
+    with the evaluations of every search and of the pick."""
+    from wnchl.portfolio import PICK, read_manifest
+    from wnchl.rundir import RECOMMENDED
+
+    manifest = read_manifest(root)
+    if not (root / PICK).exists() or not (root / RECOMMENDED).exists():
+        raise WnchlError(f"{root}: the portfolio has not picked yet; wnchl train --resume {root}")
+    pick = json.loads((root / PICK).read_text(encoding="utf-8"))
+    fresh = limits.integer("--fresh", args.fresh, lo=1)
+    workers = limits.check_workers(args.workers, "--workers")
+    mean, std, episodes = _fresh_score(root / RECOMMENDED, fresh, workers)
+    spent = int(pick["total_evaluations"])
+    print(
+        f"zoo add: {pick['picked']} of {manifest['searches']} searches, {spent} evaluations "
+        f"with the pick's; {mean:.1f} ± {std:.1f} on {episodes} fresh episodes"
+    )
+    return _index(args, root / RECOMMENDED, manifest["config"], spent, (mean, std, episodes))
 
 
 def _index(
