@@ -143,6 +143,13 @@ def test_the_cli_runs_resumes_and_refuses_a_portfolio_in_one_line(tmp_path: Path
         err = capsys.readouterr().err.strip()
         assert why in err and len(err.splitlines()) == 1, err
     assert not (tmp_path / "b").exists() and not (tmp_path / "c").exists()
+    manifest = root / portfolio.MANIFEST  # a damaged manifest stops the resume, in one line
+    data = json.loads(manifest.read_text())
+    for bad in ({**data, "searches": 10**9}, {**data, "format": "x"}, []):
+        manifest.write_text(json.dumps(bad))
+        assert main(["train", "--resume", str(root)]) == 2
+        err = capsys.readouterr().err.strip()
+        assert "not a wnchl portfolio manifest" in err and len(err.splitlines()) == 1, err
 
 
 def test_zoo_add_of_a_portfolio_takes_its_pick_and_counts_every_search(

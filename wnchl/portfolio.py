@@ -137,6 +137,8 @@ def read_manifest(root: Path) -> dict[str, Any]:
         or any(isinstance(data.get(k), bool) or not isinstance(data.get(k), int) for k in keys)
     ):
         raise RunDirError(f"{path}: not a wnchl portfolio manifest")
+    if not 2 <= data["searches"] <= MAX_SEARCHES or data["search_evals"] < 1:
+        raise RunDirError(f"{path}: not a wnchl portfolio manifest (bad searches / budget)")
     return data
 
 
@@ -182,7 +184,7 @@ def _run(
     for i, sub in enumerate(_search_configs(cfg, manifest)):
         where = search_dir(root, i)
         print(
-            f"portfolio {root}: search {i + 1}/{k} (seed {manifest['search_seeds'][i]}, "
+            f"portfolio {root}: search {i + 1}/{k} (seed {sub.seed}, "
             f"{manifest['search_evals']} evaluations)",
             file=sys.stderr,
         )
