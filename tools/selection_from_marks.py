@@ -32,7 +32,7 @@ final solution"):
     python tools/selection_from_marks.py experiments/learning/runs/ant-medium/nchl \
         [--arms es1-reeval,es1-reeval-mean] [--budget 25000] [--json FILE]
     python tools/selection_from_marks.py experiments/learning/runs/ant-medium/nchl \
-        --validate 10000 [--episodes 10] [--workers 2] [--json FILE]
+        --validate 10000 [--episodes 10] [--workers 2] [--json FILE] [--plot FILE.png]
 """
 
 from __future__ import annotations
@@ -202,6 +202,45 @@ def validated_pairs(root: Path, arms: list[str] | None, mark: int, episodes: int
     return rows
 
 
+def plot_pairs(root: Path, vrows: list[dict], out: Path) -> None:
+    """Each arm's runs' held-out curves up to the mark (left) and, at the mark, one run
+    against the better-validated of two (right): what ``--validate`` printed, drawn."""
+    from wnchl.experiments.plots import pyplot
+
+    plt = pyplot()
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4), width_ratios=(2, 1), layout="constrained")
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    ticks = []
+    for a, r in enumerate(vrows):
+        c = colors[a % len(colors)]
+        for i, run in enumerate(r["runs"]):
+            marks = read_marks(root / r["arm"] / run["run"])
+            xs = [m for m in sorted(marks) if m <= r["mark"]]
+            label = f"{r['arm']}: one run per seed" if i == 0 else None
+            ax.plot(xs, [marks[m].mean() for m in xs], color=c, lw=1, alpha=0.7, label=label)
+        columns = [("one run", [x["heldout"] for x in r["runs"]]), ("best of 2", r["best_of_two"])]
+        if r["portfolio"]:
+            columns.append(("--portfolio 2", r["portfolio"]))
+        for name, ys in columns:
+            x = len(ticks)
+            ticks.append(name)  # the arm is the colour, as on the left
+            jitter = np.linspace(-0.12, 0.12, len(ys)) if len(ys) > 1 else [0.0]
+            bx.scatter(x + np.asarray(jitter), ys, color=c, s=18, alpha=0.8)
+            bx.hlines(np.mean(ys), x - 0.3, x + 0.3, color="k", lw=2)
+    ax.set_xlabel("evaluations")
+    ax.set_ylabel("held-out mean (20 episodes)")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    bx.set_xticks(range(len(ticks)), ticks, fontsize=8, rotation=25, ha="right")
+    bx.set_ylabel(f"held-out mean at {vrows[0]['mark']} (bar: mean)")
+    bx.grid(alpha=0.3, axis="y")
+    where = "/".join(root.resolve().parts[-2:])
+    fig.suptitle(f"{where}: one run, or the better of two by validation episodes", fontsize=10)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=100)
+    plt.close(fig)
+
+
 def _ms(xs: list[float]) -> str:
     return f"{np.mean(xs):.0f} ± {np.std(xs):.0f}" if len(xs) > 1 else f"{xs[0]:.0f}"
 
@@ -215,6 +254,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--validate", type=int, default=None, metavar="MARK")
     ap.add_argument("--episodes", type=int, default=10, help="--validate: episodes a run")
     ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--plot", type=Path, default=None, help="--validate: draw it here (PNG)")
     args = ap.parse_args(argv)
     if not args.root.is_dir():
         print(f"selection_from_marks: {args.root} is not a directory", file=sys.stderr)
@@ -243,6 +283,8 @@ def main(argv: list[str] | None = None) -> int:
             )
         if args.json:
             args.json.write_text(json.dumps(vrows, indent=1) + "\n")
+        if args.plot:
+            plot_pairs(args.root, vrows, args.plot)
         return 0
     rows = study(args.root, arms, args.budget)
     if not rows:

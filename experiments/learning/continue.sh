@@ -68,7 +68,8 @@ for s in 0 1 2 3 4 5; do
   fi
 done
 python tools/selection_from_marks.py "$OUT/portfolio" --validate "${PORT[3]}" --episodes 10 \
-  --workers "$W" --json "$OUT/portfolio/best_of_two.json" > "$OUT/portfolio/best_of_two.md"
+  --workers "$W" --json "$OUT/portfolio/best_of_two.json" --plot "$OUT/portfolio/best_of_two.png" \
+  > "$OUT/portfolio/best_of_two.md"
 
 # 5. Transfer: the confirm winner on ant-high, both WNcHL M_w = 2 nets (3 seeds to 25k) and
 #    the two VSR presets (3 seeds to 5k); then RQ2 over everything on disk. Seed by
