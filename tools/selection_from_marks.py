@@ -284,7 +284,12 @@ def main(argv: list[str] | None = None) -> int:
         if args.json:
             args.json.write_text(json.dumps(vrows, indent=1) + "\n")
         if args.plot:
-            plot_pairs(args.root, vrows, args.plot)
+            from wnchl.errors import WnchlError
+
+            try:
+                plot_pairs(args.root, vrows, args.plot)
+            except WnchlError as exc:  # no matplotlib: the table is still written
+                print(f"selection_from_marks: no figure ({exc})", file=sys.stderr)
         return 0
     rows = study(args.root, arms, args.budget)
     if not rows:
