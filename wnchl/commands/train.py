@@ -3,7 +3,8 @@
 Every flag has a config key of the same name (dashes -> underscores); precedence is
 defaults < ``--recipe NAME`` < ``--config run.toml`` < flags. A recipe is a config shipped
 with the package (``--recipe list`` shows them). The run directory keeps the resolved
-config.
+config. ``--portfolio K`` runs K searches sharing ``--max-evals`` and keeps the best on
+validation episodes (:mod:`wnchl.portfolio`); ``--resume`` continues either kind.
 """
 
 from __future__ import annotations
