@@ -10,13 +10,14 @@ import pytest
 from wnchl.cli import main
 from wnchl.errors import ConfigError
 from wnchl.recipes import description, load_recipe, recipe_names
-from wnchl.train import make_config
+from wnchl.train import PORTFOLIO_KEYS, make_config
 
 
 def test_every_shipped_recipe_is_a_valid_config_with_a_description() -> None:
     assert "ant-fast" in recipe_names()
     for name in recipe_names():
-        cfg = make_config({**load_recipe(name), "out": "unused"}, source=name)
+        keys = {k: v for k, v in load_recipe(name).items() if k not in PORTFOLIO_KEYS}
+        cfg = make_config({**keys, "out": "unused"}, source=name)
         assert cfg.task and description(name)
     fast = load_recipe("ant-fast")
     assert fast["task"] == "ant-medium" and fast["model"] == "nchl" and fast["max_evals"] <= 25000
@@ -24,6 +25,12 @@ def test_every_shipped_recipe_is_a_valid_config_with_a_description() -> None:
     from wnchl.experiments.learning import ARMS
 
     assert {k: fast[k] for k in ARMS["es1-reeval-mean"]} == ARMS["es1-reeval-mean"]
+    # ant-fast-pair: two ant-fast searches that share 25 000 evaluations with the pick's.
+    pair = load_recipe("ant-fast-pair")
+    assert (pair["portfolio"], pair["pick_episodes"], pair["max_evals"]) == (2, 10, 25000)
+    assert {k: v for k, v in pair.items() if k not in (*PORTFOLIO_KEYS, "max_evals")} == {
+        k: v for k, v in fast.items() if k != "max_evals"
+    }
 
 
 def test_recipe_list_and_unknown_recipe(capsys) -> None:
