@@ -51,31 +51,37 @@ STUDY+=(--progress lines)
 #    ~3 x 55 min.
 "${STUDY[@]}" --stage confirm --arms es1-reeval-mean-decay
 
-# 5a. The goal's next candidate (docs/results.md, "Picking the final solution"), ahead of
-#    transfer as it may meet the goal: two searches of 12 500 evaluations, the better kept
-#    by 10 validation episodes (~25 000 in all). On the marks on disk two 10k searches
-#    scored 956-973 against one 25k search's 825-848. The recipe, seeds 0-5 to 12 500
-#    (~6 x 30 min), then every pair.
+# 5a. The goal's candidate (docs/results.md, "Picking the final solution"), ahead of
+#    transfer: two searches of 12 500 evaluations, the better kept by 10 validation
+#    episodes (24 980 in all; the runs of seeds 2s and 2s+1 are the searches of
+#    `wnchl train --recipe ant-fast-pair --seed s`). Done 2026-12-25 (6 x 20-30 min):
+#    1031 ± 215 over 3 portfolios, 1068 ± 219 over the 15 pairs. 5c adds seeds 6-11.
 P=$OUT/portfolio/ant-fast-12500
 PORT=(--recipe ant-fast --max-evals 12500)
 [ "${BUDGET:-study}" = tiny ] && PORT=(--recipe ant-fast --max-evals 16 --pop 4 --parents 1
   --test-every 8 --test-episodes 2 --max-steps 20)
-for s in 0 1 2 3 4 5; do
-  if [ -f "$P/seed$s/checkpoint.npz" ]; then
-    wnchl train --resume "$P/seed$s" --workers "$W" --progress lines
-  else
-    wnchl train "${PORT[@]}" --seed "$s" --workers "$W" --out "$P/seed$s" --progress lines
-  fi
-done
-python tools/selection_from_marks.py "$OUT/portfolio" --validate "${PORT[3]}" --episodes 10 \
-  --workers "$W" --json "$OUT/portfolio/best_of_two.json" --plot "$OUT/portfolio/best_of_two.png" \
-  > "$OUT/portfolio/best_of_two.md"
+portfolio_runs() {  # seeds "$@" to 12 500 (resumed where stopped), then every pair
+  for s in "$@"; do
+    if [ -f "$P/seed$s/checkpoint.npz" ]; then
+      wnchl train --resume "$P/seed$s" --workers "$W" --progress lines
+    else
+      wnchl train "${PORT[@]}" --seed "$s" --workers "$W" --out "$P/seed$s" --progress lines
+    fi
+  done
+  python tools/selection_from_marks.py "$OUT/portfolio" --validate "${PORT[3]}" --episodes 10 \
+    --workers "$W" --json "$OUT/portfolio/best_of_two.json" \
+    --plot "$OUT/portfolio/best_of_two.png" > "$OUT/portfolio/best_of_two.md"
+}
+portfolio_runs 0 1 2 3 4 5
 
 # 5. Transfer: the confirm winner on ant-high, both WNcHL M_w = 2 nets (3 seeds to 25k) and
 #    the two VSR presets (3 seeds to 5k); then RQ2 over everything on disk. Seed by
 #    seed, so every target has a first figure after ~4 h rather than ant-high's three
 #    seeds alone: --runs N trains seeds 0..N-1 and reuses the finished ones.
 "${STUDY[@]}" --stage transfer --runs 1
+
+# 5c. Three more portfolios for the goal's figure (3 so far, one of them below 1000).
+[ "${BUDGET:-study}" = tiny ] || portfolio_runs 6 7 8 9 10 11
 
 "${STUDY[@]}" --stage transfer --runs 2
 "${STUDY[@]}" --stage transfer
