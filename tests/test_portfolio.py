@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 from test_es_toytask import register_toy
+from test_heldout import _values
 from test_rundir import _in_child, _strip
 
 import wnchl
@@ -21,19 +22,8 @@ register_toy()
 
 
 def _cfg(out: Path, **kw):
-    base = dict(
-        task="toy-target",
-        model="nchl",
-        es="es1",
-        pop=6,
-        elite_reeval=True,
-        max_steps=12,
-        max_evals=80,
-        seed=1,
-        out=str(out),
-        plugins=["test_es_toytask"],
-    )
-    return make_config({**base, **kw})
+    # the held-out tests' toy config (ES1, pop 6, 12-step episodes), with a budget
+    return make_config(_values(**{"max_evals": 80, "seed": 1, "out": str(out), **kw}))
 
 
 def _genome(path: Path) -> np.ndarray:
