@@ -77,12 +77,12 @@ def run(args: argparse.Namespace) -> int:
         workers=args.workers,
         progress=args.progress,
     )
-    best = result.pop("picked_index")
+    best = result["picked_index"]
     for row, spec, (path, _) in zip(result["policies"], args.policies, loaded, strict=True):
-        row["policy"], row["file"] = spec, str(path)
+        row["policy"], row["file"] = spec, str(path)  # as the user named them
     result["picked"] = args.policies[best]
     if dest != "-":
-        for line in pick_table({**result, "picked_index": best}):
+        for line in pick_table(result):
             print(line)
     if out is not None:
         atomic_write(out, loaded[best][0].read_bytes())
