@@ -207,7 +207,12 @@ def pick(root: Path, manifest: dict[str, Any], cfg: Any, progress: str) -> dict[
 
     done = root / PICK
     if done.exists() and (root / RECOMMENDED).exists():
-        return json.loads(done.read_text(encoding="utf-8"))
+        try:
+            made = json.loads(done.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            made = None  # damaged: the pick is made again, with the same result
+        if isinstance(made, dict) and "picked" in made:
+            return made
     items, spent = [], 0
     for i in range(manifest["searches"]):
         where = search_dir(root, i)

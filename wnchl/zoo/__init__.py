@@ -89,10 +89,10 @@ def policy_file(spec: str, *, note: bool = True) -> Path:
 
     path = Path(resolve(spec))
     if path.is_dir():
-        from wnchl.portfolio import MANIFEST
+        from wnchl.portfolio import is_portfolio
         from wnchl.rundir import RECOMMENDED
 
-        if (path / MANIFEST).exists():  # a portfolio: its pick
+        if is_portfolio(path):  # its pick
             if (path / RECOMMENDED).exists():
                 return path / RECOMMENDED
             raise WnchlError(
