@@ -74,14 +74,15 @@ portfolio_runs() {  # seeds "$@" to 12 500 (resumed where stopped), then every p
 }
 portfolio_runs 0 1 2 3 4 5
 
+# 5c. Three more portfolios for the goal's figure (3 so far, one of them below 1000),
+#    ahead of transfer since the goal is the number. ~6 x 20-30 min.
+[ "${BUDGET:-study}" = tiny ] || portfolio_runs 6 7 8 9 10 11
+
 # 5. Transfer: the confirm winner on ant-high, both WNcHL M_w = 2 nets (3 seeds to 25k) and
 #    the two VSR presets (3 seeds to 5k); then RQ2 over everything on disk. Seed by
 #    seed, so every target has a first figure after ~4 h rather than ant-high's three
 #    seeds alone: --runs N trains seeds 0..N-1 and reuses the finished ones.
 "${STUDY[@]}" --stage transfer --runs 1
-
-# 5c. Three more portfolios for the goal's figure (3 so far, one of them below 1000).
-[ "${BUDGET:-study}" = tiny ] || portfolio_runs 6 7 8 9 10 11
 
 "${STUDY[@]}" --stage transfer --runs 2
 "${STUDY[@]}" --stage transfer
