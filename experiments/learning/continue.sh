@@ -78,6 +78,15 @@ portfolio_runs 0 1 2 3 4 5
 #    ahead of transfer since the goal is the issue's number. ~6 x 20-30 min.
 [ "${BUDGET:-study}" = tiny ] || portfolio_runs 6 7 8 9 10 11
 
+# 5d. The goal's second half (WNcHL M_w = 2 trained the same way keeps >= 0.83 of
+#    NcHL's score): the same searches and pairs on ant-medium WNcHL M_w = 2, seeds 0-5
+#    (the ratio of the two rows' portfolio columns). ~6 x 25-35 min.
+if [ "${BUDGET:-study}" != tiny ]; then
+  P=$OUT/portfolio/ant-fast-wnchl2-12500
+  PORT=(--recipe ant-fast --max-evals 12500 --model wnchl --mw 2)
+  portfolio_runs 0 1 2 3 4 5
+fi
+
 # 5. Transfer: the confirm winner on ant-high, both WNcHL M_w = 2 nets (3 seeds to 25k) and
 #    the two VSR presets (3 seeds to 5k); then RQ2 over everything on disk. Seed by
 #    seed, so every target has a first figure after ~4 h rather than ant-high's three
