@@ -82,11 +82,14 @@ def test_the_arithmetic_record_names_the_kernels_and_a_changed_one_is_noted_on_r
     # The same for WNcHL's products, where a training controller's rounding changed:
     # "2-row" -> "rows": compact caches (11..323 slots on ant-high then) from 32 slots,
     # window sums (bigger windows) from 8; "rows" -> "fixed order": every window the
-    # compact caches take now (11..2605), no window sums; slot caches (M_w <= 10) never.
+    # compact caches take now (11..2605), no window sums; "fixed order" -> "fixed window":
+    # the window sums (past 2605 on ant-high), not the compact caches; slot caches
+    # (M_w <= 10) never.
     ant = (28, 256, 128, 8)
     for then, cases in (
-        ("2-row", ((2, False), (10, False), (11, True), (31, True), (32, True), (400, True))),
-        ("rows", ((2, False), (10, False), (11, True), (31, True), (400, True), (3000, False))),
+        ("2-row", ((2, False), (10, False), (11, True), (32, True), (400, True), (3000, True))),
+        ("rows", ((2, False), (10, False), (11, True), (31, True), (400, True), (3000, True))),
+        ("fixed order", ((2, False), (10, False), (11, False), (2605, False), (3000, True))),
     ):
         old = {**here, "wnchl_products": then}
         if then == "2-row":
@@ -95,7 +98,7 @@ def test_the_arithmetic_record_names_the_kernels_and_a_changed_one_is_noted_on_r
             note = provenance.arithmetic_change(old, here, "wnchl", mw=mw, sizes=ant)
             assert (note is not None) == told, (then, mw)
             if told:
-                assert note is not None and f"the WNcHL products {then} -> fixed order" in note
+                assert note is not None and f"the WNcHL products {then} -> fixed window" in note
     # Between the two old versions, as the rule of the day said: compact caches from 32.
     old_rows = {**here, "wnchl_products": "rows"}
     older = {k: v for k, v in here.items() if k != "wnchl_products"}

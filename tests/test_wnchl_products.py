@@ -9,7 +9,6 @@ import platform
 import shutil
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -155,9 +154,10 @@ def test_a_kernel_that_cannot_be_built_or_loaded_is_a_note_and_numpy(monkeypatch
 
 
 @pytest.mark.skipif(platform.machine() != "x86_64", reason="OpenBLAS x86 core names")
-def test_the_compact_caches_step_does_not_follow_the_blas_kernel() -> None:
+def test_the_compact_caches_and_window_sums_do_not_follow_the_blas_kernel() -> None:
     # Two OpenBLAS kernels round x @ A differently (tests/test_provenance.py); a compact-
-    # caches controller steps to the same bits under both, the window sums do not.
+    # caches controller and a window-sums one step to the same bits under both (until
+    # 2026-12-25 the window sums took BLAS's products and rounded as each kernel did).
     code = (
         "import sys, numpy as np, wnchl\n"
         "from wnchl.nets import Net; import wnchl.models.wnchl as f\n"
@@ -182,8 +182,7 @@ def test_the_compact_caches_step_does_not_follow_the_blas_kernel() -> None:
     if not any("openblas" in b for b in provenance.arithmetic()["blas"]):
         pytest.skip("numpy is not linked to OpenBLAS here")
     assert run("Nehalem", "compact") == run("SandyBridge", "compact")
-    if "avx" in Path("/proc/cpuinfo").read_text():  # else OpenBLAS falls back to Nehalem
-        assert run("Nehalem", "window") != run("SandyBridge", "window")
+    assert run("Nehalem", "window") == run("SandyBridge", "window")
 
 
 _DRIVER = r"""
@@ -268,6 +267,83 @@ int main(void) {
 """
 
 
+_WINDOW_DRIVER = r"""
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <stdint.h>
+#include <stddef.h>
+void wk_window_f64(const double *cur, uint32_t n, uint32_t pre, uint32_t n_in, uint32_t post,
+    uint32_t n_out, const double *pc, const double *cf, const double *yc, const double *window,
+    uint32_t mw, uint32_t k, double *xc, double *g, double *h, double *z, uint32_t ldz,
+    uint32_t members);
+void wk_rows_batch_f64(const double *rows, uint32_t n_rows, uint32_t n, size_t ldm,
+    double *out, size_t ldo, uint32_t members);
+static double u(void) { return (double)rand() / RAND_MAX - 0.5; }
+static double *fill(size_t n) {  /* exactly sized: a read past the end is caught */
+    double *a = malloc(n * sizeof *a);
+    for (size_t i = 0; i < n; i++) a[i] = u();
+    return a;
+}
+int main(void) {
+    /* n_in below, at and past the 16 lanes; n_out past the post pass's four slots. */
+    const uint32_t shapes[][4] = {{1, 1, 1, 1}, {5, 19, 6, 5}, {16, 8, 9, 9}, {37, 3, 12, 10}};
+    const uint32_t p = 2, n0 = 2;
+    for (unsigned c = 0; c < sizeof shapes / sizeof shapes[0]; c++) {
+        const uint32_t n_in = shapes[c][0], n_out = shapes[c][1], mw = shapes[c][2];
+        const uint32_t k = shapes[c][3], n = n0 + n_in + n_out, pre = n0, post = n0 + n_in;
+        double *cur = fill((size_t)p * n), *pc = fill((size_t)p * 2 * n);
+        double *cf = fill((size_t)p * 12 * n), *yc = fill((size_t)p * 2 * n);
+        double *win = fill((size_t)p * mw * n), *xc = fill((size_t)p * 2 * n_in);
+        double *g = fill((size_t)p * 2 * mw), *h = fill((size_t)p * 2 * n_out);
+        double *z = fill((size_t)p * (n - n0));
+        wk_window_f64(cur, n, pre, n_in, post, n_out, pc, cf, yc, win, mw, k, xc, g, h,
+            z + (post - n0), n - n0, p);
+        for (uint32_t m = 0; m < p; m++) {
+            const double *x = cur + (size_t)m * n + pre, *w = win + (size_t)m * mw * n;
+            const double *pcm = pc + (size_t)m * 2 * n, *cfm = cf + (size_t)m * 12 * n;
+            const double *ycm = yc + (size_t)m * 2 * n;
+            for (uint32_t j = 0; j < n_out; j++) {
+                double want = 0, scale = 0;
+                for (uint32_t r = 0; r < 6; r++) {
+                    double c6 = 0;
+                    for (uint32_t i = 0; i < n_in; i++) c6 += cfm[r * n + pre + i] * x[i];
+                    want += c6 * cfm[(6 + r) * n + post + j];
+                }
+                for (uint32_t r = 0; r < 2; r++) {
+                    double hr = 0;
+                    for (uint32_t s = 0; s < k; s++) {
+                        double gs = 0;
+                        for (uint32_t i = 0; i < n_in; i++)
+                            gs += pcm[r * n + pre + i] * x[i] * w[(size_t)s * n + pre + i];
+                        hr += gs * w[(size_t)s * n + post + j];
+                    }
+                    want += ycm[r * n + post + j] * hr;
+                }
+                scale = fabs(want) > 1 ? fabs(want) : 1;
+                if (fabs(z[(size_t)m * (n - n0) + (post - n0) + j] - want) > 1e-12 * scale) {
+                    printf("window %u %u %u\n", c, m, j);
+                    return 1;
+                }
+            }
+        }
+        double *sum = fill((size_t)p * n);
+        wk_rows_batch_f64(win, k, n, (size_t)mw * n, sum, n, p);
+        for (uint32_t m = 0; m < p; m++)
+            for (uint32_t q = 0; q < n; q++) {
+                double want = win[(size_t)m * mw * n + q];
+                for (uint32_t s = 1; s < k; s++) want += win[(size_t)m * mw * n + s * n + q];
+                if (sum[(size_t)m * n + q] != want) return 2;
+            }
+        free(cur); free(pc); free(cf); free(yc); free(win); free(xc); free(g); free(h);
+        free(z); free(sum);
+    }
+    puts("ok");
+    return 0;
+}
+"""
+
+
 def test_the_kernel_is_clean_under_the_sanitizers() -> None:
     # The products' loops (their unrolled passes and remainders) and the slot bookkeeping
     # against the definition, under address and undefined-behaviour sanitizers.
@@ -288,3 +364,125 @@ def test_the_kernel_is_clean_under_the_sanitizers() -> None:
     )
     out = subprocess.run([str(exe)], capture_output=True, text=True)
     assert out.returncode == 0 and out.stdout.strip() == "ok", out.stdout + out.stderr
+    # The window sums' layer and block sums, against the definition.
+    files = {"k.c": files["k.c"], "w.c": _WINDOW_DRIVER}
+    exe = cbridge.build(
+        files, ["k.c", "w.c"], kind="exe", output="ww", flags=cbridge.SANITIZE + cbridge.STRICT
+    )
+    out = subprocess.run([str(exe)], capture_output=True, text=True)
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stdout + out.stderr
+
+
+# --- the window sums' layer (WindowLayer) and block sums (RowSums) --------------------
+
+
+def _window_case(p: int, m: int, sizes: tuple[int, int, int], dtype, seed: int):
+    """One layer's arrays as a window-sums controller has them: n0 inputs before the
+    layer's n_in pre neurons, its n_out post neurons, then a few more neurons."""
+    n0, n_in, n_out = sizes
+    n = n0 + n_in + n_out + 3
+    rng = np.random.default_rng(seed)
+    u = lambda *s: rng.uniform(-1, 1, s).astype(dtype)  # noqa: E731
+    arrays = dict(
+        cur=u(p, n),
+        pc=u(p, 2, n),
+        cf=u(p, 12, n),
+        yc=u(p, 2, n),
+        window=np.tanh(u(p, m, n) * 2),
+        xc=np.zeros((p, 2, n_in), dtype),
+        g=np.zeros((p, 2, m), dtype),
+        h=np.zeros((p, 2, n_out), dtype),
+    )
+    pre, post = slice(n0, n0 + n_in), slice(n0 + n_in, n0 + n_in + n_out)
+    return arrays, pre, post, n0, n
+
+
+def _window_definition(a: dict, pre: slice, post: slice, k: int) -> np.ndarray:
+    """The layer's pre-activations in float64, straight from the definition."""
+    out = []
+    for i in range(a["cur"].shape[0]):
+        x = a["cur"][i, pre].astype(np.float64)
+        win = a["window"][i, :k].astype(np.float64)
+        xc = a["pc"][i, :, pre] * x
+        h = (xc @ win[:, pre].T) @ win[:, post]
+        c6 = a["cf"][i, 0:6, pre].astype(np.float64) @ x
+        out.append(c6 @ a["cf"][i, 6:12, post] + (a["yc"][i, :, post] * h).sum(axis=0))
+    return np.array(out)
+
+
+# Pre widths below, at and past the 16 lanes with partial chunks; odd and even slot
+# counts (the pre sums take two slots a pass, the post sums four), one slot.
+@pytest.mark.parametrize(
+    "sizes,m,k", [((2, 1, 1), 1, 1), ((3, 5, 19), 6, 5), ((1, 16, 8), 9, 9), ((4, 37, 3), 12, 10)]
+)
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_the_window_layer_compiled_and_numpy_give_the_same_bits_and_the_sums(
+    sizes, m, k, dtype
+) -> None:
+    from wnchl.models.wnchl_products import WindowLayer
+
+    arrays, pre, post, n0, n = _window_case(3, m, sizes, dtype, seed=sum(sizes) + k)
+    got = {}
+    for compiled in (True, False):
+        a = {key: v.copy() for key, v in arrays.items()}
+        layer = WindowLayer(**a, pre=pre, post=post, n0=n0, compiled=compiled)
+        if not compiled or shutil.which("cc") or shutil.which("gcc"):
+            assert layer.compiled == compiled
+        z = np.zeros((3, n - n0), dtype)
+        layer(k, z)
+        got[compiled] = (z[:, layer.zcols].copy(), a["g"][:, :, :k].copy(), a["h"].copy())
+    for c, nump in zip(got[True], got[False], strict=True):
+        assert c.dtype == dtype and c.tobytes() == nump.tobytes()
+    tol = 1e-12 if dtype == np.float64 else 2e-5
+    want = _window_definition(arrays, pre, post, k)
+    assert np.abs(got[True][0] - want).max() <= tol * max(1.0, np.abs(want).max())
+    with pytest.raises(ValueError, match="k must be in"):
+        layer(m + 1, z)
+
+
+def test_the_window_layer_adds_in_the_same_order_with_and_without_vector_types() -> None:
+    # gcc and clang keep the lanes as vector types; other compilers add into arrays
+    # (WK_VECTORS=0). Both builds, loaded side by side, give the same bits.
+    import cffi
+
+    from wnchl.models.wnchl_products import _WINDOW, WindowLayer
+
+    text = wnchl_products.SOURCE.read_text(encoding="utf-8")
+    head = "#define WK_VECTORS 0\n#define WK_REAL double\n#define WK_TAG f64\n"
+    try:
+        path = cbridge.build({"k.c": head + text}, ["k.c"], kind="shared", output="wk_arrays.so")
+    except cbridge.BuildError:
+        pytest.skip("no C compiler")
+    ffi = cffi.FFI()
+    ffi.cdef(f"void wk_window_f64({_WINDOW.format(r='double')});")
+    lib = ffi.dlopen(str(path))
+    arrays, pre, post, n0, n = _window_case(2, 40, (5, 37, 29), np.float64, seed=7)
+    layer = WindowLayer(**arrays, pre=pre, post=post, n0=n0)
+    assert layer.compiled
+    z = np.zeros((2, n - n0))
+    layer(33, z)
+    z2 = np.zeros((2, n - n0))
+    ptr = lambda a: ffi.cast("double *", ffi.from_buffer(a))  # noqa: E731
+    a = {key: v.copy() for key, v in arrays.items()}
+    lib.wk_window_f64(
+        ptr(a["cur"]), n, pre.start, 37, post.start, 29, ptr(a["pc"]), ptr(a["cf"]),
+        ptr(a["yc"]), ptr(a["window"]), 40, 33, ptr(a["xc"]), ptr(a["g"]), ptr(a["h"]),
+        ptr(z2) + layer.zcols.start, n - n0, 2,
+    )  # fmt: skip
+    assert z.tobytes() == z2.tobytes()
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_the_row_sums_compiled_and_numpy_give_the_same_bits(dtype) -> None:
+    from wnchl.models.wnchl_products import RowSums
+
+    rng = np.random.default_rng(3)
+    window = rng.uniform(-1, 1, (3, 7, 11)).astype(dtype)
+    outs = []
+    for compiled in (True, False):
+        blocks = np.zeros((3, 2, 11), dtype)
+        RowSums(window[:, 2:5], blocks[:, 1], compiled=compiled)()
+        outs.append(blocks)
+    assert outs[0].tobytes() == outs[1].tobytes()
+    want = (window[:, 2] + window[:, 3]) + window[:, 4]
+    assert outs[0][:, 1].tobytes() == want.tobytes() and not outs[0][:, 0].any()

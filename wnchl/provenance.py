@@ -104,8 +104,13 @@ NCHL_UPDATE = "synapse loop"
 # 32) until 2026-12-25, then "fixed order" (compact caches up to 16 MiB: wnchl_products.py's
 # loops, P̄ and the block sums included, each sum in one order whatever the CPU; window
 # sums as "rows"). Two commits of that day carried the name before the step was final
-# (8ce1307, 7497d6d); no WNcHL run was started on them.
-WNCHL_PRODUCTS = "fixed order"
+# (8ce1307, 7497d6d); no WNcHL run was started on them. "fixed window" since 2026-12-25's
+# session 19: the window sums too (wnchl_products.WindowLayer / RowSums, from the first
+# step), the compact caches unchanged.
+WNCHL_PRODUCTS = "fixed window"
+# The window sums' first slot taken one row at a time under "rows" / "fixed order" (their
+# WINDOW_ROWS_MIN_K); below it they kept the 2-row products.
+_ROWS_FROM_K = 8
 
 
 def arithmetic() -> dict[str, Any]:
@@ -144,21 +149,22 @@ def arithmetic() -> dict[str, Any]:
 def _wnchl_rounding(products: str, form: str, mw: int) -> str:
     """How a float WNcHL training controller of this form and window rounds under the
     products version ``products`` (:data:`WNCHL_PRODUCTS` of the day)."""
-    from wnchl.models.wnchl import WINDOW_ROWS_MIN_K
-
     if form == "window":
-        return "2-row" if products == "2-row" or mw < WINDOW_ROWS_MIN_K else "rows"
+        if products not in ("2-row", "rows", "fixed order"):
+            return products
+        return "2-row" if products == "2-row" or mw < _ROWS_FROM_K else "rows"
     if form == "compact caches":
         if products in ("2-row", "rows"):  # "rows" took them one at a time from 32 slots
             return "rows" if products == "rows" and mw >= 32 else "2-row"
-        return products
+        return "fixed order"  # "fixed order" and every later version
     return "slot caches"  # never changed
 
 
 # Training controllers are single and float64 (what choose_form is asked below); a batched
 # or float32 training controller would need its own form here. The form of a run begun
 # under an older version is taken with today's caps: every older version rounds
-# differently from "fixed order" wherever the compact caches run now, so the answer holds.
+# differently from "fixed order" wherever the compact caches run now, and every version
+# before "fixed window" from it wherever the window sums run, so the answer holds.
 def _wnchl_products_change_bits(
     then: str, now: str, sizes: tuple[int, ...] | None, mw: int | None
 ) -> bool:

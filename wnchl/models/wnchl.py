@@ -12,7 +12,9 @@ without ever forming W. Three evaluations of the same sums, chosen by M_w and ba
   and ``T_C^k = Σ_i C_i x_i p_i^k`` need every slot: two skinny products per layer,
   ``(2 × n_in)·(n_in × K)`` then ``(2 × K)·(K × n_out)``, straight over the window. About
   ``2Σn_in + 2Σn_out`` multiply-adds per slot and no memory beyond the window itself, so
-  the step cost grows linearly in M_w.
+  the step cost grows linearly in M_w. A layer runs in C (wnchl_products.WindowLayer:
+  each window row read once for both rows of a product, every sum in one fixed order, so
+  the bits depend on no BLAS kernel; without a compiler numpy gives the same bits).
 * **Compact caches** (single controllers, SLOT_CACHE_MAX_MW < M_w, within the cap). Same sums
   with each slot's C factors kept beside the window, ``C∘p^k`` on the pre side and
   ``½C∘q^k`` on the post side, and the A, B, D terms as three extra rows on either side,
@@ -43,6 +45,7 @@ from wnchl.errors import WnchlError
 from wnchl.limits import check_mw
 from wnchl.models.base import U_VARYING, V_VARYING, PlasticBase, role_coefficients
 from wnchl.models.options import DEFAULT_OPTIONS, ControllerOptions
+from wnchl.models.wnchl_products import RowSums, WindowLayer
 from wnchl.nets import Net
 
 # Largest window a single controller evaluates with slot caches (where they and the
@@ -54,15 +57,6 @@ from wnchl.nets import Net
 # bytes a step. Then window sums, as for every batch (no memory beyond the window).
 SLOT_CACHE_MAX_MW = 10
 COMPACT_CACHE_MAX_BYTES = 16 << 20
-# From this many filled slots on, the window sums' skinny products are taken one row at a
-# time: OpenBLAS runs a 2-row product through gemm's small-m path, 2-4x slower than two
-# 1-row ones (10.4 vs 5.0 µs for (2 x 100) · (100 x 256) on an AVX-512 EPYC; ant-high at
-# M_w = 97, batched P = 8: 0.71x, tools/controller_step_ab.py). Below, the extra calls
-# cost more than they save (the M_w sweep of bench/bench_scaling.py: batches even at 8).
-# The same sums, other rounding (tests/test_models.py bounds both against the naive
-# rebuild); M_w = 2 keeps its bits. The compact caches take both rows in one pass of their
-# own loops (wnchl_products.py).
-WINDOW_ROWS_MIN_K = 8
 
 
 def compact_cache_bytes(net: Net, mw: int, itemsize: int) -> int:
@@ -217,24 +211,20 @@ class WNcHL(PlasticBase):
         self._block = s
         self._blocks = np.zeros((p, nb, n), dtype=self.dtype)
         self._pbar = np.zeros((p, n), dtype=self.dtype)
-        ones = np.ones(max(s, nb), dtype=self.dtype)
-        one = not self.batched
-        m0 = (lambda a: a[0]) if one else (lambda a: a)
+        # In one fixed order (wnchl_products.RowSums: C, or numpy with the same bits).
         self._block_sums = [
-            (ones[: min(s, m - lo)], m0(self.window[:, lo : lo + s]), m0(self._blocks[:, b]))
+            RowSums(self.window[:, lo : lo + s], self._blocks[:, b])
             for b, lo in enumerate(range(0, m, s))
         ]
-        self._pbar_sum = (ones[:nb], m0(self._blocks), m0(self._pbar))
+        self._pbar_sum = RowSums(self._blocks, self._pbar)
 
     def _sum_block(self, k: int) -> None:
         """Re-sum the block of slot k (window sums; the compact caches sum theirs in C)."""
         assert self.form == "window"
-        ones, rows, out = self._block_sums[k // self._block]
-        np.matmul(ones, rows, out=out)
+        self._block_sums[k // self._block]()
 
     def _sum_pbar(self) -> None:
-        ones, blocks, out = self._pbar_sum
-        np.matmul(ones, blocks, out=out)
+        self._pbar_sum()
 
     # --- window sums ---------------------------------------------------------------
     def _init_window_sums(self) -> None:
@@ -245,84 +235,46 @@ class WNcHL(PlasticBase):
         def rows(*vs: np.ndarray) -> np.ndarray:
             return np.ascontiguousarray(np.stack(vs, axis=1), dtype=dt)
 
-        # One table of per-neuron coefficient rows, columns = neurons (P, 14, N):
+        # One table of per-neuron coefficient rows, columns = neurons (P, 12, N):
         #   rows 0-5, read at a layer's pre neurons:  [η, 1, ηD, D, ηA∘P̄, A∘P̄], so that
         #       rows · x = [S_1, T_1, S_D, T_D, ΣS_A, ΣT_A]  (P̄ = the window's column sums)
-        #   rows 6-13, read at its post neurons:  ½[B∘Q̄, ηB∘Q̄, K·D, K·ηD, 1, η, C∘H_S, ηC∘H_T]
-        #       (Q̄ = P̄ at the post neurons), so z = [those six sums, 1, 1] · rows 6-13.
-        # Rows 4-7 are rewritten from P̄ by one multiply per step, rows 8-9 when K changes,
-        # rows 12-13 per layer (H_S = Σ_k S_C^k q^k, H_T = Σ_k T_C^k q^k).
+        #   rows 6-11, read at its post neurons:  ½[B∘Q̄, ηB∘Q̄, K·D, K·ηD, 1, η]
+        #       (Q̄ = P̄ at the post neurons), so that
+        #       z = [those six sums] · rows 6-11 + ½C∘H_S + ½ηC∘H_T,
+        #   with H_S = Σ_k S_C^k q^k, H_T = Σ_k T_C^k q^k over the slots.
+        # Rows 4-7 are rewritten from P̄ by one multiply per step, rows 8-9 when K changes.
         half = 0.5 * one
-        self._cf = rows(
-            e, one, e * d, d, zero, zero, zero, zero, zero, zero, half, half * e, zero, zero
-        )
+        self._cf = rows(e, one, e * d, d, zero, zero, zero, zero, zero, zero, half, half * e)
         self._pab = rows(e * a, a, half * b, half * e * b)  # times P̄ -> rows 4-7
         self._yd = rows(half * d, half * e * d)  # times K -> rows 8-9
         self._pc = rows(e * c, c)  # [ηC, C]: x∘these against each slot gives S_C^k, T_C^k
-        self._yc = rows(half * c, half * e * c)  # times [H_S, H_T] -> rows 12-13
-        self._c8 = np.ones((p, 8, 1), dtype=dt)
+        self._yc = rows(half * c, half * e * c)  # times [H_S, H_T]
         self._cur = np.zeros((p, net.n_neurons), dtype=dt)  # this step, until it enters
         off = net.neuron_offsets
-        self._bufs = [  # per layer: x∘[ηC, C], S_C^k / T_C^k over the slots, H_S / H_T
-            (
-                np.empty((p, 2, off[l] - off[l - 1]), dtype=dt),
-                np.empty((p, 2, self.mw), dtype=dt),
-                np.empty((p, 2, off[l + 1] - off[l]), dtype=dt),
+        one_ = not self.batched
+        # A layer is one fixed-order pass over the window (wnchl_products.WindowLayer: C,
+        # or numpy with the same bits), into z; then tanh into this step's activations.
+        self._layer_calls = []
+        for l in range(1, net.n_layers + 1):
+            pre, post = slice(off[l - 1], off[l]), slice(off[l], off[l + 1])
+            call = WindowLayer(
+                cur=self._cur,
+                pc=self._pc,
+                cf=self._cf,
+                yc=self._yc,
+                window=self.window,
+                pre=pre,
+                post=post,
+                xc=np.empty((p, 2, pre.stop - pre.start), dtype=dt),
+                g=np.empty((p, 2, self.mw), dtype=dt),
+                h=np.empty((p, 2, post.stop - post.start), dtype=dt),
+                n0=net.sizes[0],
             )
-            for l in range(1, net.n_layers + 1)
-        ]
-        self._kviews: dict[int, tuple] = {}
-
-    def _window_views(self, k: int) -> tuple:
-        """Every view a window-sums step with K = k filled slots needs (made once per K).
-
-        Batched controllers get (P, ...) views, a single controller 2-D views of member 0:
-        the same operations, with less numpy overhead per call.
-        """
-        got = self._kviews.get(k)
-        if got is not None:
-            return got
-        one = not self.batched
-        m = (lambda a: a[0]) if one else (lambda a: a)
-        win = self.window[:, :k]
-        off = self.net.neuron_offsets
-        layers = []
-        for l in range(1, self.net.n_layers + 1):
-            pr, po = slice(off[l - 1], off[l]), slice(off[l], off[l + 1])
-            xc, g, h = self._bufs[l - 1]
-            cur = self._cur
-            gk = g[:, :, :k]
-            # Row r of [x∘ηC; x∘C], of [S_C; T_C] and of [H_S; H_T] (WINDOW_ROWS_MIN_K).
-            rows = tuple(
-                (xc[0, r], gk[0, r], h[0, r])
-                if one
-                else (xc[:, r : r + 1], gk[:, r : r + 1], h[:, r : r + 1])
-                for r in (0, 1)
-            )
-            layers.append(
-                (
-                    m(cur[:, pr]) if one else cur[:, None, pr],  # x, broadcast over [ηC, C]
-                    m(self._pc[:, :, pr]),
-                    m(xc),
-                    m(win[:, :, pr].transpose(0, 2, 1)),  # (n_in, K)
-                    m(gk),
-                    m(win[:, :, po]),  # (K, n_out)
-                    m(h),
-                    m(self._yc[:, :, po]),
-                    m(self._cf[:, 12:14, po]),
-                    m(self._cf[:, 0:6, pr]),
-                    m(cur[:, pr]) if one else cur[:, pr, None],  # x as a column
-                    m(self._c8[:, :6, 0]) if one else self._c8[:, :6],
-                    m(self._c8[:, :, 0]) if one else self._c8.transpose(0, 2, 1),
-                    m(self._cf[:, 6:14, po]),
-                    m(cur[:, po]),
-                    rows if k >= WINDOW_ROWS_MIN_K else None,
-                )
-            )
-        pbar = m(self._pbar)
-        got = (m(self._pab), pbar[..., None, :], m(self._cf[:, 4:8]), layers)
-        self._kviews[k] = got
-        return got
+            dst = self._cur[0, post] if one_ else self._cur[:, post]
+            self._layer_calls.append((call, dst))
+        pbar = self._pbar[0] if one_ else self._pbar
+        cf47 = self._cf[0, 4:8] if one_ else self._cf[:, 4:8]
+        self._pbar_rows = (self._pab[0] if one_ else self._pab, pbar[..., None, :], cf47)
 
     def _step(self, a0: np.ndarray) -> np.ndarray:
         """Window sums, batched: a0 is (P, n_0), returns (P, n_L)."""
@@ -338,26 +290,14 @@ class WNcHL(PlasticBase):
             cur[..., n0:] = 0
             pres += [np.zeros(cur.shape[:-1] + (n,), self.dtype) for n in self.net.sizes[1:]]
         else:
-            views = self._kviews.get(self.filled) or self._window_views(self.filled)
-            pab, pbar_b, cf47, layers = views
+            pab, pbar_b, cf47 = self._pbar_rows
             self._sum_pbar()
             np.multiply(pab, pbar_b, out=cf47)
             quantized = self.activation_dtype != "float"
-            for x, pc, xc, wpt, g, wpo, h, yc, y68, pm, xcol, c6, c8, y, dst, rows in layers:
-                np.multiply(pc, x, out=xc)
-                if rows is None:
-                    np.matmul(xc, wpt, out=g)
-                    np.matmul(g, wpo, out=h)
-                else:
-                    for xr, gr, _ in rows:
-                        np.matmul(xr, wpt, out=gr)
-                    for _, gr, hr in rows:
-                        np.matmul(gr, wpo, out=hr)
-                np.multiply(yc, h, out=y68)
-                np.matmul(pm, xcol, out=c6)
-                z = np.matmul(c8, y)
-                if not one:
-                    z = z[:, 0]
+            z_all = np.empty((self.population, self.net.n_neurons - n0), self.dtype)
+            for call, dst in self._layer_calls:
+                call(self.filled, z_all)
+                z = z_all[0, call.zcols] if one else z_all[:, call.zcols]
                 pres.append(z)
                 np.tanh(z, out=dst)
                 if quantized:

@@ -16,6 +16,7 @@
  */
 #include <stddef.h>
 #include <stdint.h>
+#include <string.h>
 
 #ifndef WK_REAL
 #error "WK_REAL must be float or double"
@@ -148,6 +149,19 @@ WK_CLONE_ATTR void WK_ROWS(const WK_REAL *restrict rows, uint32_t n_rows, uint32
     }
 }
 
+/* WK_ROWS for `members` controllers: member m's rows start m·ldm, its out m·ldo
+ * elements after the first's (the window sums' block sums and P̄). */
+#define WK_ROWS_BATCH WK_CAT(wk_rows_batch_, WK_TAG)
+WK_CLONE_ATTR void WK_ROWS_BATCH(const WK_REAL *restrict rows, uint32_t n_rows, uint32_t n,
+                                 size_t ldm, WK_REAL *restrict out, size_t ldo,
+                                 uint32_t members)
+{
+    uint32_t m;
+    for (m = 0; m < members; m++) {
+        WK_ROWS(rows + m * ldm, n_rows, n, out + m * ldo);
+    }
+}
+
 WK_CLONE_ATTR void WK_BEFORE(const WK_REAL *restrict blocks, uint32_t nb, uint32_t n,
                              WK_REAL *restrict pbar, WK_REAL *restrict ecol, uint32_t lde,
                              const WK_REAL *restrict e_a, uint32_t n_pre, WK_REAL *restrict vrow,
@@ -187,6 +201,302 @@ WK_CLONE_ATTR void WK_AFTER(const WK_REAL *restrict act, uint32_t n, WK_REAL *wr
         const WK_REAL *row = rows + (size_t)i * n;
         for (g = 0; g < n; g++) {
             block[g] += row[g];
+        }
+    }
+}
+
+/*
+ * WK_WINDOW: one layer of a window-sums step (wnchl/models/wnchl.py, "window sums"), for
+ * `members` controllers one after the other. Per controller, with x the layer's n_in
+ * pre activations (cur + pre), the window's k filled slots (slot-major rows of n
+ * neurons), pc the rows [ηC; C], cf the 12 coefficient rows and yc the rows [½C; ½ηC]
+ * (each n neurons long):
+ *
+ *     xc_r = pc_r[pre] ∘ x                       g_r[s] = xc_r · window[s][pre]
+ *     h_r[j] = Σ_s g_r[s] window[s][post + j]    c6[r] = cf_r[pre] · x     (r < 6)
+ *     z[j] = Σ_{r<6} c6[r] cf_{6+r}[post + j] + yc_0[post + j] h_0[j] + yc_1[post + j] h_1[j]
+ *
+ * A sum along a row (g, c6) is taken in WK_LANES partial sums (lane l adds the terms
+ * i ≡ l mod WK_LANES in order, from 0), then the lanes halve pairwise (l += l +
+ * WK_LANES/2, ...): one fixed order whatever the vector width. The sums across rows (h,
+ * z) run first term first. Two slots at a time share the loads of x, and each window row
+ * is read once for both rows of a product. Member m's arrays start m·n (cur), m·mw·n
+ * (window), m·2n (pc, yc), m·12n (cf), m·2·n_in (xc), m·2·mw (g), m·2·n_out (h) and
+ * m·ldz (z) elements after the first's.
+ */
+#define WK_LANES 16
+#define WK_WINDOW WK_CAT(wk_window_, WK_TAG)
+
+/* gcc and clang keep the lanes in vector registers as two 8-wide vectors (generic
+ * vectors: split into what the target has); other compilers (or WK_VECTORS=0) add
+ * into arrays. Either way lane l adds the same terms in the same order. */
+#if !defined(WK_VECTORS) && (defined(__GNUC__) || defined(__clang__))
+#define WK_VECTORS 1
+#endif
+#if WK_VECTORS
+typedef WK_REAL wk_v8 __attribute__((vector_size(8 * sizeof(WK_REAL))));
+#define WK_LOAD(v, p) memcpy(&(v), (p), sizeof(v))
+#define WK_STORE(p, v) memcpy((p), &(v), sizeof(v))
+/* out = the halving of lanes lo + hi (the first halving already done by the caller). */
+#define WK_TREE(out, v)                                                                  \
+    do {                                                                                 \
+        const wk_v8 t_ = (v);                                                            \
+        WK_REAL h_[8];                                                                   \
+        WK_STORE(h_, t_);                                                                \
+        (out) = ((h_[0] + h_[4]) + (h_[2] + h_[6])) + ((h_[1] + h_[5]) + (h_[3] + h_[7])); \
+    } while (0)
+/* The last, partial chunk as whole vectors: the terms past the row's end are +0 · +0,
+ * and adding +0 leaves a lane as it was (a lane starts from +0, so it is never -0). */
+#define WK_TAIL(dst, src, i, n)                                                          \
+    do {                                                                                 \
+        uint32_t q_;                                                                     \
+        for (q_ = 0; q_ < WK_LANES; q_++) {                                              \
+            (dst)[q_] = (i) + q_ < (n) ? (src)[(i) + q_] : (WK_REAL)0;                   \
+        }                                                                                \
+    } while (0)
+#endif
+
+#if !WK_VECTORS
+/* The end of a sum along a row: lanes a[0..15] hold the chunks up to i; add the last,
+ * partial chunk's terms u[i + l] v[i + l] (l < n - i) to their lanes, then halve the
+ * lanes pairwise. */
+static WK_REAL wk_finish(WK_REAL *a, const WK_REAL *u, const WK_REAL *v, uint32_t i,
+                         uint32_t n)
+{
+    uint32_t l, w;
+    for (l = 0; i + l < n; l++) {
+        a[l] += u[i + l] * v[i + l];
+    }
+    for (w = WK_LANES / 2; w > 0; w /= 2) {
+        for (l = 0; l < w; l++) {
+            a[l] += a[l + w];
+        }
+    }
+    return a[0];
+}
+#endif
+
+/* u · v in the lanes' order (the rule above). */
+static WK_REAL wk_lane_dot(const WK_REAL *restrict u, const WK_REAL *restrict v, uint32_t n)
+{
+    const uint32_t full = n - n % WK_LANES;
+    uint32_t i = 0;
+#if WK_VECTORS
+    wk_v8 a0 = {0}, a1 = {0};
+    for (; i < full; i += WK_LANES) {
+        wk_v8 u0, u1, v0, v1;
+        WK_LOAD(u0, u + i);
+        WK_LOAD(u1, u + i + 8);
+        WK_LOAD(v0, v + i);
+        WK_LOAD(v1, v + i + 8);
+        a0 += u0 * v0;
+        a1 += u1 * v1;
+    }
+    if (i < n) {
+        WK_REAL ut[WK_LANES], vt[WK_LANES];
+        wk_v8 u0, u1, v0, v1;
+        WK_TAIL(ut, u, i, n);
+        WK_TAIL(vt, v, i, n);
+        WK_LOAD(u0, ut);
+        WK_LOAD(u1, ut + 8);
+        WK_LOAD(v0, vt);
+        WK_LOAD(v1, vt + 8);
+        a0 += u0 * v0;
+        a1 += u1 * v1;
+    }
+    {
+        WK_REAL out;
+        WK_TREE(out, a0 + a1);
+        return out;
+    }
+#else
+    WK_REAL a[WK_LANES];
+    uint32_t l;
+    for (l = 0; l < WK_LANES; l++) {
+        a[l] = 0;
+    }
+    for (; i < full; i += WK_LANES) {
+        for (l = 0; l < WK_LANES; l++) {
+            a[l] += u[i + l] * v[i + l];
+        }
+    }
+    return wk_finish(a, u, v, i, n);
+#endif
+}
+
+WK_CLONE_ATTR void WK_WINDOW(const WK_REAL *restrict cur, uint32_t n, uint32_t pre,
+                             uint32_t n_in, uint32_t post, uint32_t n_out,
+                             const WK_REAL *restrict pc, const WK_REAL *restrict cf,
+                             const WK_REAL *restrict yc, const WK_REAL *restrict window,
+                             uint32_t mw, uint32_t k, WK_REAL *restrict xc,
+                             WK_REAL *restrict g, WK_REAL *restrict h, WK_REAL *restrict z,
+                             uint32_t ldz, uint32_t members)
+{
+    uint32_t m;
+    const uint32_t full = n_in - n_in % WK_LANES;
+    for (m = 0; m < members; m++) {
+        const WK_REAL *restrict x = cur + (size_t)m * n + pre;
+        const WK_REAL *restrict win = window + (size_t)m * mw * n;
+        const WK_REAL *restrict pcm = pc + (size_t)m * 2u * n;
+        const WK_REAL *restrict cfm = cf + (size_t)m * 12u * n;
+        const WK_REAL *restrict ycm = yc + (size_t)m * 2u * n;
+        WK_REAL *restrict x0 = xc + (size_t)m * 2u * n_in;
+        WK_REAL *restrict x1 = x0 + n_in;
+        WK_REAL *restrict g0 = g + (size_t)m * 2u * mw;
+        WK_REAL *restrict g1 = g0 + mw;
+        WK_REAL *restrict h0 = h + (size_t)m * 2u * n_out;
+        WK_REAL *restrict h1 = h0 + n_out;
+        WK_REAL *restrict zm = z + (size_t)m * ldz;
+        WK_REAL c6[6];
+#if WK_VECTORS
+        WK_REAL xt0[WK_LANES], xt1[WK_LANES]; /* x0, x1 past `full`, then +0 */
+#endif
+        uint32_t s, i, j, r;
+#if !WK_VECTORS
+        uint32_t l;
+#endif
+
+        for (i = 0; i < n_in; i++) {
+            x0[i] = pcm[pre + i] * x[i];
+            x1[i] = pcm[n + pre + i] * x[i];
+        }
+#if WK_VECTORS
+        WK_TAIL(xt0, x0, full, n_in);
+        WK_TAIL(xt1, x1, full, n_in);
+#endif
+        /* Two slots at a time share the loads of x. */
+        for (s = 0; s < k; s += 2) {
+            const uint32_t two = s + 1 < k;
+            const WK_REAL *restrict row = win + (size_t)s * n + pre;
+            const WK_REAL *restrict nxt = two ? row + n : row;
+            i = 0;
+#if WK_VECTORS
+            {
+                wk_v8 a0 = {0}, a1 = {0}, b0 = {0}, b1 = {0};
+                wk_v8 c0 = {0}, c1 = {0}, d0 = {0}, d1 = {0};
+                for (; i < full; i += WK_LANES) {
+                    wk_v8 xa, xb, ya, yb, ra, rb, na, nb;
+                    WK_LOAD(xa, x0 + i);
+                    WK_LOAD(xb, x0 + i + 8);
+                    WK_LOAD(ya, x1 + i);
+                    WK_LOAD(yb, x1 + i + 8);
+                    WK_LOAD(ra, row + i);
+                    WK_LOAD(rb, row + i + 8);
+                    WK_LOAD(na, nxt + i);
+                    WK_LOAD(nb, nxt + i + 8);
+                    a0 += xa * ra;
+                    a1 += xb * rb;
+                    b0 += ya * ra;
+                    b1 += yb * rb;
+                    c0 += xa * na;
+                    c1 += xb * nb;
+                    d0 += ya * na;
+                    d1 += yb * nb;
+                }
+                if (i < n_in) {
+                    WK_REAL rt[WK_LANES], nt[WK_LANES];
+                    wk_v8 xa, xb, ya, yb, ra, rb, na, nb;
+                    WK_TAIL(rt, row, i, n_in);
+                    WK_TAIL(nt, nxt, i, n_in);
+                    WK_LOAD(xa, xt0);
+                    WK_LOAD(xb, xt0 + 8);
+                    WK_LOAD(ya, xt1);
+                    WK_LOAD(yb, xt1 + 8);
+                    WK_LOAD(ra, rt);
+                    WK_LOAD(rb, rt + 8);
+                    WK_LOAD(na, nt);
+                    WK_LOAD(nb, nt + 8);
+                    a0 += xa * ra;
+                    a1 += xb * rb;
+                    b0 += ya * ra;
+                    b1 += yb * rb;
+                    c0 += xa * na;
+                    c1 += xb * nb;
+                    d0 += ya * na;
+                    d1 += yb * nb;
+                }
+                WK_TREE(g0[s], a0 + a1);
+                WK_TREE(g1[s], b0 + b1);
+                if (two) {
+                    WK_TREE(g0[s + 1], c0 + c1);
+                    WK_TREE(g1[s + 1], d0 + d1);
+                }
+            }
+#else
+            WK_REAL a[WK_LANES], b[WK_LANES], c[WK_LANES], d[WK_LANES];
+            for (l = 0; l < WK_LANES; l++) {
+                a[l] = b[l] = c[l] = d[l] = 0;
+            }
+            for (; i < full; i += WK_LANES) {
+                for (l = 0; l < WK_LANES; l++) {
+                    a[l] += x0[i + l] * row[i + l];
+                    b[l] += x1[i + l] * row[i + l];
+                    c[l] += x0[i + l] * nxt[i + l];
+                    d[l] += x1[i + l] * nxt[i + l];
+                }
+            }
+            g0[s] = wk_finish(a, x0, row, i, n_in);
+            g1[s] = wk_finish(b, x1, row, i, n_in);
+            if (two) {
+                g0[s + 1] = wk_finish(c, x0, nxt, i, n_in);
+                g1[s + 1] = wk_finish(d, x1, nxt, i, n_in);
+            }
+#endif
+        }
+
+        {
+            const WK_REAL *restrict wq = win + post;
+            for (j = 0; j < n_out; j++) {
+                h0[j] = g0[0] * wq[j];
+                h1[j] = g1[0] * wq[j];
+            }
+            for (s = 1; s + 3 < k; s += 4) {
+                const WK_REAL sa = g0[s], sb = g0[s + 1], sc = g0[s + 2], sd = g0[s + 3];
+                const WK_REAL ta = g1[s], tb = g1[s + 1], tc = g1[s + 2], td = g1[s + 3];
+                const WK_REAL *restrict va = wq + (size_t)s * n;
+                const WK_REAL *restrict vb = va + n;
+                const WK_REAL *restrict vc = vb + n;
+                const WK_REAL *restrict vd = vc + n;
+                for (j = 0; j < n_out; j++) {
+                    WK_REAL p = h0[j], q = h1[j];
+                    p += sa * va[j];
+                    q += ta * va[j];
+                    p += sb * vb[j];
+                    q += tb * vb[j];
+                    p += sc * vc[j];
+                    q += tc * vc[j];
+                    p += sd * vd[j];
+                    q += td * vd[j];
+                    h0[j] = p;
+                    h1[j] = q;
+                }
+            }
+            for (; s < k; s++) {
+                const WK_REAL sr = g0[s], tr = g1[s];
+                const WK_REAL *restrict vr = wq + (size_t)s * n;
+                for (j = 0; j < n_out; j++) {
+                    h0[j] += sr * vr[j];
+                    h1[j] += tr * vr[j];
+                }
+            }
+        }
+
+        for (r = 0; r < 6; r++) {
+            c6[r] = wk_lane_dot(cfm + (size_t)r * n + pre, x, n_in);
+        }
+        for (j = 0; j < n_out; j++) {
+            zm[j] = c6[0] * cfm[6u * n + post + j];
+        }
+        for (r = 1; r < 6; r++) {
+            const WK_REAL cr = c6[r];
+            const WK_REAL *restrict row = cfm + (size_t)(6u + r) * n + post;
+            for (j = 0; j < n_out; j++) {
+                zm[j] += cr * row[j];
+            }
+        }
+        for (j = 0; j < n_out; j++) {
+            WK_REAL t = zm[j] + ycm[post + j] * h0[j];
+            zm[j] = t + ycm[n + post + j] * h1[j];
         }
     }
 }

@@ -7,8 +7,10 @@ factors, row stride ``lde``) and V the post table (sums x post neurons, row stri
 
     S = (η∘x) · ET[:, :rows],   T = x · ET[:, :rows],   z = S · V[:rows] + η_post∘(T · V[:rows])
 
-and :class:`StepBook` the step's bookkeeping around the layers (P̄ from the block sums,
-a slot's window row, pre-table column and post-table row, its block's sum).
+:class:`StepBook` the step's bookkeeping around the layers (P̄ from the block sums,
+a slot's window row, pre-table column and post-table row, its block's sum), and
+:class:`WindowLayer` one layer of the window sums for a batch (or one controller past
+the compact caches' cap), straight over the window.
 
 ``wnchl_kernel.c`` takes every sum in one fixed order (first term first, left to right)
 and vectorises across the sums, never along one, so its bits depend on no BLAS kernel or
@@ -40,6 +42,16 @@ _ARGS = (
 )
 
 _ROWS = "const {r} *rows, uint32_t n_rows, uint32_t n, {r} *out"
+_WINDOW = (
+    "const {r} *cur, uint32_t n, uint32_t pre, uint32_t n_in, uint32_t post, uint32_t n_out, "
+    "const {r} *pc, const {r} *cf, const {r} *yc, const {r} *window, uint32_t mw, uint32_t k, "
+    "{r} *xc, {r} *g, {r} *h, {r} *z, uint32_t ldz, uint32_t members"
+)
+_ROWS_BATCH = (
+    "const {r} *rows, uint32_t n_rows, uint32_t n, size_t ldm, {r} *out, size_t ldo, "
+    "uint32_t members"
+)
+LANES = 16  # wnchl_kernel.c's WK_LANES: the window's pre sums' partial sums
 _BEFORE = (
     "const {r} *blocks, uint32_t nb, uint32_t n, {r} *pbar, {r} *ecol, uint32_t lde, "
     "const {r} *e_a, uint32_t n_pre, {r} *vrow, const {r} *v_b, uint32_t n0, uint32_t n_post"
@@ -66,6 +78,8 @@ def _load() -> tuple[Any, Any] | None:
         cdef.append(f"void wk_rows_{tag}({_ROWS.format(r=real)});")
         cdef.append(f"void wk_before_{tag}({_BEFORE.format(r=real)});")
         cdef.append(f"void wk_after_{tag}({_AFTER.format(r=real)});")
+        cdef.append(f"void wk_window_{tag}({_WINDOW.format(r=real)});")
+        cdef.append(f"void wk_rows_batch_{tag}({_ROWS_BATCH.format(r=real)});")
     return cbridge.load_kernel(
         files, sorted(files), "libwnchl_products.so", "\n".join(cdef), "WK_CLONES", "WNcHL products"
     )
@@ -279,3 +293,170 @@ class StepBook:
             return
         ptr = self._c[4]
         self._c[3](ptr(rows), rows.shape[0], rows.shape[1], ptr(self.blocks[b]))
+
+
+class WindowLayer:
+    """One layer of a window-sums step (wnchl/models/wnchl.py, "window sums") for every
+    member of a batch, up to its pre-activations. Over the controller's arrays, bound at
+    construction: ``cur`` (P, N) this step's activations (the layer's pre neurons set),
+    ``pc`` (P, 2, N) the rows ``[ηC; C]``, ``cf`` (P, 12, N) the coefficient rows,
+    ``yc`` (P, 2, N) the rows ``[½C; ½ηC]``, ``window`` (P, M, N), and the scratch ``xc``
+    (P, 2, n_in), ``g`` (P, 2, M), ``h`` (P, 2, n_out); ``pre`` and ``post`` are the
+    layer's neuron slices. A call with k filled slots writes the layer's pre-activations
+    into ``z[:, post.start - n0 : post.stop - n0]`` of a (P, N - n0) array::
+
+        xc = [ηC∘x; C∘x],   g_r[s] = xc_r · window[s, pre],   h_r = g_r · window[:k, post]
+        z = Σ_{r<6} (cf_r[pre] · x) cf_{6+r}[post] + ½C∘h_0 + ½ηC∘h_1   (at post)
+
+    Each window row is read once for both rows of a product, and every sum is taken in
+    one fixed order (along a row: LANES partial sums halved pairwise; across rows: first
+    term first; wnchl_kernel.c's WK_WINDOW), so the bits depend on no BLAS kernel,
+    vector width or batch size. ``compiled=False`` runs the numpy form: the same bits."""
+
+    def __init__(
+        self,
+        *,
+        cur: np.ndarray,
+        pc: np.ndarray,
+        cf: np.ndarray,
+        yc: np.ndarray,
+        window: np.ndarray,
+        pre: slice,
+        post: slice,
+        xc: np.ndarray,
+        g: np.ndarray,
+        h: np.ndarray,
+        n0: int,
+        compiled: bool = True,
+    ) -> None:
+        dt = window.dtype
+        if dt not in (np.float64, np.float32):
+            raise ValueError(f"float64 or float32 only, got {dt}")
+        arrays = (cur, pc, cf, yc, window, xc, g, h)
+        if any(a.dtype != dt or not a.flags.c_contiguous for a in arrays):
+            raise ValueError("every array must be C-contiguous, of the window's type")
+        p, m, n = window.shape
+        n_in, n_out = pre.stop - pre.start, post.stop - post.start
+        if not (
+            cur.shape == (p, n)
+            and pc.shape == yc.shape == (p, 2, n)
+            and cf.shape == (p, 12, n)
+            and 0 <= pre.start < pre.stop <= post.start < post.stop <= n
+            and n0 <= post.start
+            and xc.shape == (p, 2, n_in)
+            and g.shape == (p, 2, m)
+            and h.shape == (p, 2, n_out)
+        ):
+            raise ValueError("WindowLayer: the arrays' shapes do not fit one layer")
+        self.cur, self.pc, self.cf, self.yc, self.window = cur, pc, cf, yc, window
+        self.pre, self.post, self.xc, self.g, self.h = pre, post, xc, g, h
+        self.zcols = slice(post.start - n0, post.stop - n0)
+        self.n_z = n - n0
+        self._c: Any = None
+        got = load() if compiled else None
+        if got is not None:
+            ffi, lib = got
+            real, tag = _TYPES[0] if dt == np.float64 else _TYPES[1]
+            ptr = lambda a: ffi.cast(f"{real} *", a.ctypes.data)  # noqa: E731
+            self._c = (
+                getattr(lib, f"wk_window_{tag}"),
+                (ptr(cur), n, pre.start, n_in, post.start, n_out),
+                (ptr(pc), ptr(cf), ptr(yc), ptr(window), m),
+                (ptr(xc), ptr(g), ptr(h)),
+                self.zcols.start,
+                self.n_z,
+                p,
+                lambda a: ffi.cast(f"{real} *", ffi.from_buffer(a, require_writable=True)),
+            )
+
+    @property
+    def compiled(self) -> bool:
+        return self._c is not None
+
+    def __call__(self, k: int, z: np.ndarray) -> None:
+        p, m, _ = self.window.shape
+        if not 0 < k <= m:  # the C would read past the window
+            raise ValueError(f"k must be in 1..{m}, got {k}")
+        if z.shape != (p, self.n_z) or z.dtype != self.window.dtype or not z.flags.c_contiguous:
+            raise ValueError(
+                f"z must be a C-contiguous ({p}, {self.n_z}) array of the window's type"
+            )
+        if self._c is not None:
+            fn, head, tables, bufs, z0, ldz, members, cast = self._c
+            fn(*head, *tables, k, *bufs, cast(z) + z0, ldz, members)
+            return
+        pre, post = self.pre, self.post
+        for i in range(p):
+            x, win, cf, yc = self.cur[i, pre], self.window[i, :k], self.cf[i], self.yc[i]
+            xc = self.xc[i]
+            np.multiply(self.pc[i, :, pre], x, out=xc)
+            g = self.g[i, :, :k]
+            g[...] = _lane_sum(xc[:, None, :] * win[None, :, pre])
+            h = self.h[i]
+            h[...] = np.cumsum(g[:, :, None] * win[None, :, post], axis=1)[:, -1]
+            c6 = _lane_sum(cf[0:6, pre] * x)
+            zi = c6[0] * cf[6, post]
+            for r in range(1, 6):
+                zi = zi + c6[r] * cf[6 + r, post]
+            zi = zi + yc[0, post] * h[0]
+            z[i, self.zcols] = zi + yc[1, post] * h[1]
+
+
+def _lane_sum(prod: np.ndarray) -> np.ndarray:
+    """Sums over the last axis in WK_WINDOW's order: LANES partial sums from 0 (lane l
+    adds the terms i ≡ l mod LANES in order), then halved pairwise."""
+    lead, n = prod.shape[:-1], prod.shape[-1]
+    full = n - n % LANES
+    chunks = prod[..., :full].reshape(*lead, full // LANES, LANES)
+    zero = np.zeros((*lead, 1, LANES), dtype=prod.dtype)
+    lanes = np.cumsum(np.concatenate([zero, chunks], axis=-2), axis=-2)[..., -1, :]
+    lanes[..., : n - full] += prod[..., full:]
+    w = LANES // 2
+    while w:
+        lanes = lanes[..., :w] + lanes[..., w : 2 * w]
+        w //= 2
+    return lanes[..., 0]
+
+
+class RowSums:
+    """``out[i] = rows[i, 0] + rows[i, 1] + ...`` in order, for every member i (WK_ROWS:
+    the window sums' block sums and P̄), over views fixed at construction: ``rows``
+    (P, R, N) and ``out`` (P, N), each member's part contiguous. ``compiled=False`` runs
+    the numpy form: the same bits."""
+
+    def __init__(self, rows: np.ndarray, out: np.ndarray, *, compiled: bool = True) -> None:
+        dt = rows.dtype
+        if dt not in (np.float64, np.float32) or out.dtype != dt:
+            raise ValueError("rows and out must be float64 or float32, of one type")
+        if rows.ndim != 3 or out.shape != (rows.shape[0], rows.shape[2]):
+            raise ValueError(f"rows (P, R, N) and out (P, N) do not fit: {rows.shape}, {out.shape}")
+        if not all(r.flags.c_contiguous for r in rows) or not all(
+            o.flags.c_contiguous for o in out
+        ):
+            raise ValueError("each member's rows and out must be contiguous")
+        self.rows, self.out = rows, out
+        self._c: Any = None
+        got = load() if compiled else None
+        if got is not None:
+            ffi, lib = got
+            real, tag = _TYPES[0] if dt == np.float64 else _TYPES[1]
+            n = dt.itemsize
+            p, r, m = rows.shape
+            self._c = (
+                getattr(lib, f"wk_rows_batch_{tag}"),
+                ffi.cast(f"{real} *", rows.ctypes.data),
+                r,
+                m,
+                rows.strides[0] // n,
+                ffi.cast(f"{real} *", out.ctypes.data),
+                out.strides[0] // n,
+                p,
+            )
+
+    def __call__(self) -> None:
+        if self._c is not None:
+            fn, *args = self._c
+            fn(*args)
+            return
+        for rows, out in zip(self.rows, self.out, strict=True):
+            _row_sum(rows, out)
