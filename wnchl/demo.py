@@ -161,8 +161,10 @@ def zoo_stage(task_name: str, out: Path, *, workers: int, seed: int) -> bool:
     from wnchl import zoo
     from wnchl.evaluate import eval_seeds, evaluate_policy
 
-    # The best-scoring shipped policy of this task (`wnchl zoo` lists them).
+    # The best-scoring shipped policy of this task (`wnchl zoo` lists them), weightless
+    # if the zoo has one: the controller the demo is about.
     ours = [e for e in zoo.entries() if e["task"] == task_name]
+    ours = [e for e in ours if e["model"] == "wnchl"] or ours
     name = max(ours, key=lambda e: e["test_mean"])["name"] if ours else None
     if name is None:
         print(f"\n(no zoo policy for {task_name}: `wnchl zoo` lists the shipped ones)")
