@@ -224,3 +224,22 @@ def test_a_tested_run_directory_names_its_held_out_pick(tmp_path: Path, capsys) 
     assert zoo.policy_file(str(run)) == run / "best.policy"
     err = capsys.readouterr()
     assert err.out == "" and f"held-out tests picked {run / 'best_tested.policy'}" in err.err
+
+
+def test_the_demo_verifies_the_tasks_best_weightless_entry() -> None:
+    from wnchl import zoo
+    from wnchl.demo import zoo_choice
+
+    def e(name: str, task: str, model: str, mean: float) -> dict:
+        return {"name": name, "task": task, "model": model, "test_mean": mean}
+
+    zoo_entries = [
+        e("a-nchl", "ant-medium", "nchl", 1245.0),
+        e("a-w2", "ant-medium", "wnchl", 1222.0),
+        e("a-w4", "ant-medium", "wnchl", 900.0),
+        e("h-nchl", "ant-high", "nchl", 984.0),
+    ]
+    assert zoo_choice(zoo_entries, "ant-medium") == "a-w2"  # weightless first, then best
+    assert zoo_choice(zoo_entries, "ant-high") == "h-nchl"  # none weightless: the best
+    assert zoo_choice(zoo_entries, "vsr-worm-high") is None
+    assert zoo_choice(zoo.entries(), "ant-medium") == "ant-medium-wnchl2"  # the shipped zoo

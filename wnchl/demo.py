@@ -154,6 +154,14 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def zoo_choice(entries: list[dict], task_name: str) -> str | None:
+    """The zoo entry the demo verifies: the task's best-scoring shipped policy, weightless
+    if the zoo has one (the controller the demo is about); None without one."""
+    ours = [e for e in entries if e["task"] == task_name]
+    ours = [e for e in ours if e["model"] == "wnchl"] or ours
+    return max(ours, key=lambda e: e["test_mean"])["name"] if ours else None
+
+
 def zoo_stage(task_name: str, out: Path, *, workers: int, seed: int) -> bool:
     """Score a shipped, really trained policy of the same task, then export and verify
     it like the demo's own one. Returns True when it passed (or there is none)."""
@@ -161,11 +169,7 @@ def zoo_stage(task_name: str, out: Path, *, workers: int, seed: int) -> bool:
     from wnchl import zoo
     from wnchl.evaluate import eval_seeds, evaluate_policy
 
-    # The best-scoring shipped policy of this task (`wnchl zoo` lists them), weightless
-    # if the zoo has one: the controller the demo is about.
-    ours = [e for e in zoo.entries() if e["task"] == task_name]
-    ours = [e for e in ours if e["model"] == "wnchl"] or ours
-    name = max(ours, key=lambda e: e["test_mean"])["name"] if ours else None
+    name = zoo_choice(zoo.entries(), task_name)
     if name is None:
         print(f"\n(no zoo policy for {task_name}: `wnchl zoo` lists the shipped ones)")
         return True
