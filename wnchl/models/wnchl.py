@@ -211,20 +211,19 @@ class WNcHL(PlasticBase):
         self._block = s
         self._blocks = np.zeros((p, nb, n), dtype=self.dtype)
         self._pbar = np.zeros((p, n), dtype=self.dtype)
-        # In one fixed order (wnchl_products.RowSums: C, or numpy with the same bits).
-        self._block_sums = [
-            RowSums(self.window[:, lo : lo + s], self._blocks[:, b])
-            for b, lo in enumerate(range(0, m, s))
-        ]
-        self._pbar_sum = RowSums(self._blocks, self._pbar)
+        if self.form == "window":  # (the compact caches' StepBook sums its own)
+            # In one fixed order (wnchl_products.RowSums: C, or numpy with the same bits).
+            self._block_sums = [
+                RowSums(self.window[:, lo : lo + s], self._blocks[:, b])
+                for b, lo in enumerate(range(0, m, s))
+            ]
+            self._pbar_sum = RowSums(self._blocks, self._pbar)
 
     def _sum_block(self, k: int) -> None:
         """Re-sum the block of slot k (window sums; the compact caches sum theirs in C)."""
         assert self.form == "window"
         self._block_sums[k // self._block]()
 
-    def _sum_pbar(self) -> None:
-        self._pbar_sum()
 
     # --- window sums ---------------------------------------------------------------
     def _init_window_sums(self) -> None:
@@ -291,7 +290,7 @@ class WNcHL(PlasticBase):
             pres += [np.zeros(cur.shape[:-1] + (n,), self.dtype) for n in self.net.sizes[1:]]
         else:
             pab, pbar_b, cf47 = self._pbar_rows
-            self._sum_pbar()
+            self._pbar_sum()
             np.multiply(pab, pbar_b, out=cf47)
             quantized = self.activation_dtype != "float"
             z_all = np.empty((self.population, self.net.n_neurons - n0), self.dtype)
