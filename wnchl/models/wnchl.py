@@ -224,7 +224,6 @@ class WNcHL(PlasticBase):
         assert self.form == "window"
         self._block_sums[k // self._block]()
 
-
     # --- window sums ---------------------------------------------------------------
     def _init_window_sums(self) -> None:
         net, p, dt = self.net, self.population, self.dtype

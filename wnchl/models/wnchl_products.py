@@ -386,30 +386,38 @@ class WindowLayer:
             fn(*head, *tables, k, *bufs, cast(z) + z0, ldz, members)
             return
         pre, post = self.pre, self.post
-        for i in range(p):
-            x, win, cf, yc = self.cur[i, pre], self.window[i, :k], self.cf[i], self.yc[i]
-            xc = self.xc[i]
-            np.multiply(self.pc[i, :, pre], x, out=xc)
-            g = self.g[i, :, :k]
-            g[...] = _lane_sum(xc[:, None, :] * win[None, :, pre])
-            h = self.h[i]
-            h[...] = np.cumsum(g[:, :, None] * win[None, :, post], axis=1)[:, -1]
-            c6 = _lane_sum(cf[0:6, pre] * x)
-            zi = c6[0] * cf[6, post]
+        # Members in chunks (the temporaries hold 2·k·n values a member), each chunk's
+        # operations the C's, elementwise across its members.
+        n_max = max(pre.stop - pre.start, post.stop - post.start)
+        step = max(1, (1 << 22) // (2 * k * n_max))
+        for lo in range(0, p, step):
+            m = slice(lo, min(p, lo + step))
+            x, win, cf, yc = self.cur[m, pre], self.window[m, :k], self.cf[m], self.yc[m]
+            xc = self.xc[m]
+            np.multiply(self.pc[m, :, pre], x[:, None, :], out=xc)
+            g = self.g[m, :, :k]
+            g[...] = _lane_sum(xc[:, :, None, :] * win[:, None, :, pre])
+            h = self.h[m]
+            terms = g[..., None] * win[:, None, :, post]  # (members, 2, k, n_out)
+            h[...] = terms[:, :, 0]
+            for t in range(1, k):  # first term first (a loop: numpy's cumsum over a
+                h += terms[:, :, t]  # middle axis was ~10x slower)
+            c6 = _lane_sum(cf[:, 0:6, pre] * x[:, None, :])  # (members, 6)
+            zi = c6[:, 0:1] * cf[:, 6, post]
             for r in range(1, 6):
-                zi = zi + c6[r] * cf[6 + r, post]
-            zi = zi + yc[0, post] * h[0]
-            z[i, self.zcols] = zi + yc[1, post] * h[1]
+                zi = zi + c6[:, r : r + 1] * cf[:, 6 + r, post]
+            zi = zi + yc[:, 0, post] * h[:, 0]
+            z[m, self.zcols] = zi + yc[:, 1, post] * h[:, 1]
 
 
 def _lane_sum(prod: np.ndarray) -> np.ndarray:
     """Sums over the last axis in WK_WINDOW's order: LANES partial sums from 0 (lane l
     adds the terms i ≡ l mod LANES in order), then halved pairwise."""
-    lead, n = prod.shape[:-1], prod.shape[-1]
+    n = prod.shape[-1]
     full = n - n % LANES
-    chunks = prod[..., :full].reshape(*lead, full // LANES, LANES)
-    zero = np.zeros((*lead, 1, LANES), dtype=prod.dtype)
-    lanes = np.cumsum(np.concatenate([zero, chunks], axis=-2), axis=-2)[..., -1, :]
+    lanes = np.zeros((*prod.shape[:-1], LANES), dtype=prod.dtype)
+    for i in range(0, full, LANES):
+        lanes += prod[..., i : i + LANES]
     lanes[..., : n - full] += prod[..., full:]
     w = LANES // 2
     while w:
