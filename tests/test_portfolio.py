@@ -100,6 +100,72 @@ def test_a_kill_at_every_write_leaves_a_portfolio_that_resumes_to_the_same_pick(
     assert points >= 10  # the manifest, both searches' writes, the pick's two files
 
 
+def test_a_race_picks_at_race_at_and_the_picked_search_goes_on_as_the_run_of_its_seed(
+    tmp_path: Path,
+):
+    root = tmp_path / "race"
+    res = portfolio.train_portfolio(_cfg(root), 3, 2, race_at=12, progress="off")
+    assert not res.interrupted
+    manifest = json.loads((root / portfolio.MANIFEST).read_text())
+    assert manifest["race_at"] == 12 and manifest["search_evals"] == 12
+    cut = json.loads((root / portfolio.CUT).read_text())
+    best = cut["picked_index"]
+    # The cut, by hand: every search's solution at 12 evaluations on the validation
+    # episodes; the others stopped there, as the plain runs of their seeds.
+    task = wnchl.make_task("toy-target")
+    seeds = validation_seeds(2, 1)
+    means, others = [], 0
+    for i in range(3):
+        ref = tmp_path / f"ref{i}"
+        train(_cfg(ref, seed=3 + i, max_evals=12), progress="off")
+        pol = wnchl.load_policy(ref / RECOMMENDED)
+        means.append(np.mean([wnchl.rollout(pol, task, seed=s, max_steps=12) for s in seeds]))
+        if i != best:
+            assert _strip(read_log(root / f"search{i}")) == _strip(read_log(ref))
+            others += read_log(ref)[-1]["evaluations"]
+    assert best == int(np.argmax(means))
+    assert np.allclose([r["mean"] for r in cut["policies"]], means, rtol=0, atol=1e-12)
+    # The picked search went on with the rest of the budget: the run of its seed there.
+    assert cut["final_evals"] == 80 - 2 * 3 - others
+    ref = tmp_path / "winner"
+    train(_cfg(ref, seed=3 + best, max_evals=cut["final_evals"]), progress="off")
+    got = root / f"search{best}"
+    assert _strip(read_log(got)) == _strip(read_log(ref))
+    assert np.array_equal(_genome(got / RECOMMENDED), _genome(ref / RECOMMENDED))
+    assert (root / RECOMMENDED).read_bytes() == (got / RECOMMENDED).read_bytes()
+    pick = json.loads((root / portfolio.PICK).read_text())
+    spent = others + read_log(ref)[-1]["evaluations"]
+    assert pick["picked_index"] == best and pick["search_evaluations"] == spent
+    assert pick["total_evaluations"] == spent + 6 <= 80
+    assert read_log(ref)[-1]["evaluations"] > 12  # it did go on
+
+
+def test_a_kill_at_every_write_leaves_a_race_that_resumes_to_the_same_pick(tmp_path: Path):
+    def start(r: Path):
+        return portfolio.train_portfolio(_cfg(r, max_evals=40), 2, 2, race_at=12, progress="off")
+
+    ref = tmp_path / "ref"
+    start(ref)
+    want = json.loads((ref / portfolio.PICK).read_text())
+    points = 0
+    for k in range(1, 300):
+        root = tmp_path / f"k{k}"
+        code = _in_child(lambda r=root: start(r), crash_at=k)
+        if code == 0:
+            break
+        assert code == CRASH_EXIT
+        points += 1
+        if portfolio.is_portfolio(root):
+            portfolio.resume_portfolio(root, progress="off")
+        else:
+            start(root)
+        assert json.loads((root / portfolio.PICK).read_text()) == want, k
+        assert (root / RECOMMENDED).read_bytes() == (ref / RECOMMENDED).read_bytes()
+        for i in range(2):
+            assert _strip(read_log(root / f"search{i}")) == _strip(read_log(ref / f"search{i}"))
+    assert points >= 12  # the searches' writes, the cut, the winner's writes, the pick
+
+
 def test_the_cli_runs_resumes_and_refuses_a_portfolio_in_one_line(tmp_path: Path, capsys):
     root = tmp_path / "pf"
     conf = tmp_path / "run.toml"  # a config file (or a recipe) may ask for a portfolio
@@ -128,6 +194,13 @@ def test_the_cli_runs_resumes_and_refuses_a_portfolio_in_one_line(tmp_path: Path
             ["train", "--task", "toy-target", "--pick-episodes", "3", "--max-evals", "30"],
             "pick_episodes goes with --portfolio",
         ),
+        (
+            ["train", "--task", "toy-target", "--race-at", "12", "--max-evals", "30"],
+            "race_at goes with --portfolio",
+        ),
+        ([*args[:4], str(tmp_path / "b"), "--race-at", "18"], "leaves the picked search"),
+        ([*args[:4], str(tmp_path / "b"), "--race-at", "0"], "race_at must be a positive"),
+        (["train", "--resume", str(root), "--race-at", "12"], "cannot change 'race_at'"),
     ]:
         assert main(bad) == 2, bad
         err = capsys.readouterr().err.strip()

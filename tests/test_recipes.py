@@ -31,6 +31,15 @@ def test_every_shipped_recipe_is_a_valid_config_with_a_description() -> None:
     assert {k: v for k, v in pair.items() if k not in (*PORTFOLIO_KEYS, "max_evals")} == {
         k: v for k, v in fast.items() if k != "max_evals"
     }
+    # ant-fast-race: four ant-fast searches to 4 000, the best going on to 12 960.
+    from wnchl.portfolio import check_race
+
+    race = load_recipe("ant-fast-race")
+    assert (race["portfolio"], race["race_at"], race["pick_episodes"]) == (4, 4000, 10)
+    assert race["max_evals"] == 25000 and check_race(25000, 4, 10, 4000) == 4000
+    assert {k: v for k, v in race.items() if k not in (*PORTFOLIO_KEYS, "max_evals")} == {
+        k: v for k, v in fast.items() if k != "max_evals"
+    }
 
 
 def test_recipe_list_and_unknown_recipe(capsys) -> None:

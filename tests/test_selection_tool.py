@@ -48,3 +48,23 @@ def test_validated_mark_and_best_of_two_use_one_half_to_pick_and_the_other_to_sc
     row = capsys.readouterr().out.splitlines()[-1]
     assert row.startswith("| `arm` | 2 |") and "| 2 | 2 |" in row  # half of 4 is mark 2
     assert sel.main([str(tmp_path), "--budget", "9"]) == 2  # no run reached it
+
+
+def test_a_race_picks_at_its_mark_on_one_half_and_scores_the_final_mark_on_the_other(
+    tmp_path: Path, capsys
+) -> None:
+    # At mark 1 half 1 prefers seed0 (60 > 10), half 2 prefers seed1 (70 > 0); at mark 4
+    # seed0 scores 20 / 30 on the halves, seed1 5 / 90.
+    s0 = {1: [60.0] * 10 + [0.0] * 10, 4: [20.0] * 10 + [30.0] * 10}
+    s1 = {1: [10.0] * 10 + [70.0] * 10, 4: [5.0] * 10 + [90.0] * 10}
+    s2 = {1: [0.0] * 20}  # never reached mark 4: no race includes it
+    for name, marks in (("seed0", s0), ("seed1", s1), ("seed2", s2)):
+        _run(tmp_path / f"arm/{name}", marks)
+    runs = [sel.read_marks(tmp_path / f"arm/seed{i}") for i in range(3)]
+    # half 1 picks seed0 at mark 1 -> its second half at 4: 30; half 2 picks seed1 -> 5
+    assert sel.race_of_k(runs, 2, 1, 4) == [30.0, 5.0]
+    assert sel.race_of_k(runs, 3, 1, 4) == []
+    assert sel.main([str(tmp_path), "--budget", "4", "--race", "2", "--race-at", "1"]) == 0
+    row = capsys.readouterr().out.splitlines()[-1]
+    assert row.startswith("| `arm` | 2 | 2 | 1 | 4 | 5 |") and "| 18 ± 12 |" in row
+    assert sel.main([str(tmp_path), "--budget", "4", "--race", "3", "--race-at", "1"]) == 2

@@ -26,6 +26,9 @@ each pair's better-validated run is scored by its full 20 held-out episodes at M
 picks its two searches (the same runs, on seed s's validation episodes): the
 "portfolios" column.
 
+``--race K [--race-at M]`` estimates a race (``wnchl train --portfolio K --race-at M``):
+of every K runs, the one best-validated at mark M, continued to ``--budget``'s mark.
+
 Prints a Markdown table; ``--json FILE`` keeps it. Usage (docs/results.md, "Picking the
 final solution"):
 
@@ -33,6 +36,8 @@ final solution"):
         [--arms es1-reeval,es1-reeval-mean] [--budget 25000] [--json FILE]
     python tools/selection_from_marks.py experiments/learning/runs/ant-medium/nchl \
         --validate 10000 [--episodes 10] [--workers 2] [--json FILE] [--plot FILE.png]
+    python tools/selection_from_marks.py experiments/learning/portfolio --budget 12500 \
+        --race 4 --race-at 4000 [--json FILE]
 """
 
 from __future__ import annotations
@@ -84,6 +89,18 @@ def best_of_k(runs: list[dict[int, np.ndarray]], mark: int, k: int) -> list[floa
 def best_of_two(runs: list[dict[int, np.ndarray]], mark: int) -> list[float]:
     """Test means of the better-validated of each pair of runs at ``mark``, both halves."""
     return best_of_k(runs, mark, 2)
+
+
+def race_of_k(runs: list[dict[int, np.ndarray]], k: int, race_at: int, final: int) -> list[float]:
+    """A race (``wnchl train --portfolio k --race-at race_at``): of every k runs, the one
+    best-validated at ``race_at``, scored by its test half at ``final`` (both halves)."""
+    at = [r for r in runs if all(m in r and len(r[m]) == 20 for m in (race_at, final))]
+    out = []
+    for group in itertools.combinations(at, k):
+        for val, test in HALVES:
+            pick = max(group, key=lambda r: r[race_at][val].mean())
+            out.append(float(pick[final][test].mean()))
+    return out
 
 
 def nearest_mark(runs: list[dict[int, np.ndarray]], target: float) -> int:
@@ -255,11 +272,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--episodes", type=int, default=10, help="--validate: episodes a run")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--plot", type=Path, default=None, help="--validate: draw it here (PNG)")
+    ap.add_argument("--race", type=int, default=None, metavar="K", help="a race of K runs")
+    ap.add_argument("--race-at", type=int, default=4000, help="--race: the mark of the pick")
     args = ap.parse_args(argv)
+    if args.race is not None and not (2 <= args.race and 0 < args.race_at < args.budget):
+        ap.error("--race needs K >= 2 and 0 < --race-at < --budget")
     if not args.root.is_dir():
         print(f"selection_from_marks: {args.root} is not a directory", file=sys.stderr)
         return 2
     arms = [a.strip() for a in args.arms.split(",")] if args.arms else None
+    if args.race is not None:
+        return _race_table(args.root, arms, args.race, args.race_at, args.budget, args.json)
     if args.validate is not None:
         vrows = validated_pairs(args.root, arms, args.validate, args.episodes, args.workers)
         if not vrows:
@@ -317,6 +340,55 @@ def main(argv: list[str] | None = None) -> int:
             )
     if args.json:
         args.json.write_text(json.dumps(rows, indent=1) + "\n")
+    return 0
+
+
+def _race_table(
+    root: Path, arms: list[str] | None, k: int, race_at: int, final: int, out: Path | None
+) -> int:
+    """Races of k runs picked at race_at and continued to final, beside the better of two
+    runs at final, from the marks on disk."""
+    rows = []
+    for arm_dir in sorted(p for p in root.iterdir() if p.is_dir()):
+        if arms and arm_dir.name not in arms:
+            continue
+        runs = [
+            read_marks(d)
+            for d in sorted(arm_dir.glob("seed*"))
+            if (d / "test_scores.jsonl").exists()
+        ]
+        race = race_of_k(runs, k, race_at, final)
+        if not race:
+            continue
+        full = [r[final] for r in runs if final in r and len(r[final]) == 20]
+        rows.append(
+            {
+                "arm": arm_dir.name,
+                "runs": len(full),
+                "k": k,
+                "race_at": race_at,
+                "final": final,
+                "evaluations": k * race_at + final - race_at,
+                "race": race,
+                "best_of_two": best_of_two(runs, final),
+                "one_run": [float(x.mean()) for x in full],
+            }
+        )
+    if not rows:
+        print(f"selection_from_marks: no {k} runs reach {race_at} and {final}", file=sys.stderr)
+        return 2
+    print(
+        "| arm | runs | race of | picked at | continued to | evaluations | race (test half) "
+        "| better of two at the same mark (2 x its evaluations) | one run |"
+    )
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for r in rows:
+        print(
+            f"| `{r['arm']}` | {r['runs']} | {k} | {race_at} | {final} | {r['evaluations']} "
+            f"| {_ms(r['race'])} | {_ms(r['best_of_two'])} | {_ms(r['one_run'])} |"
+        )
+    if out:
+        out.write_text(json.dumps(rows, indent=1) + "\n")
     return 0
 
 

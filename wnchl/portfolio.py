@@ -14,6 +14,13 @@ solution"). A portfolio directory holds:
   the same ``pick_episodes`` validation episodes (:mod:`wnchl.selection`, seeds of the
   portfolio's seed), and a copy of the best one.
 
+With ``race_at`` (``--race-at EVALS``) the portfolio is a race: each search runs to
+``race_at`` evaluations only, the pick is made there (``cut.json``), and the picked search
+alone goes on with what is left of the budget (its run continued: the run its seed makes
+to that budget). A search's score a few thousand evaluations in ranks the searches much
+as their final scores do on the Ant (docs/results.md), and a stalled search then costs
+``race_at``, not a share of the budget.
+
 Each search resumes exactly (``wnchl train --resume DIR`` continues the first unfinished
 one), and the pick is a function of the searches' files, so a stop at any point loses
 nothing.
@@ -35,10 +42,11 @@ from wnchl.rundir import crash_point
 
 MANIFEST = "portfolio.json"
 PICK = "pick.json"
+CUT = "cut.json"
 FORMAT = "wnchl-portfolio"
 # A config file's (a recipe's) keys for a portfolio: they describe several runs, so
 # `wnchl train` takes them out before the searches' own configs are made.
-KEYS = ("portfolio", "pick_episodes")
+KEYS = ("portfolio", "pick_episodes", "race_at")
 DEFAULT_PICK_EPISODES = 10
 MAX_SEARCHES = 64
 
@@ -84,6 +92,21 @@ def split_budget(max_evals: int | None, k: int, pick_episodes: int) -> int:
     return share
 
 
+def check_race(max_evals: int, k: int, pick_episodes: int, race_at: Any) -> int:
+    """``race_at`` checked against the budget: the picked search must have more to go on
+    with than it spent before the pick."""
+    if isinstance(race_at, bool) or not isinstance(race_at, int) or race_at < 1:
+        raise ConfigError(f"race_at must be a positive integer, got {race_at!r}")
+    left = max_evals - k * pick_episodes - (k - 1) * race_at
+    if left <= race_at:
+        raise ConfigError(
+            f"--race-at {race_at} leaves the picked search nothing to go on with: {k} "
+            f"searches of {race_at} and {k * pick_episodes} validation episodes take "
+            f"{k * (race_at + pick_episodes)} of --max-evals {max_evals}"
+        )
+    return race_at
+
+
 def _search_configs(cfg: Any, manifest: dict[str, Any]) -> list[Any]:
     k, share, root = manifest["searches"], manifest["search_evals"], Path(cfg.out)
     return [
@@ -95,13 +118,21 @@ def _search_configs(cfg: Any, manifest: dict[str, Any]) -> list[Any]:
 
 
 def train_portfolio(
-    cfg: Any, k: int, pick_episodes: int = DEFAULT_PICK_EPISODES, *, progress: str = "auto"
+    cfg: Any,
+    k: int,
+    pick_episodes: int = DEFAULT_PICK_EPISODES,
+    *,
+    race_at: int | None = None,
+    progress: str = "auto",
 ) -> PortfolioResult:
     """Start a portfolio of ``k`` searches in ``cfg.out`` (``cfg``: a validated
-    :class:`wnchl.train.TrainConfig` whose ``max_evals`` is the whole budget)."""
+    :class:`wnchl.train.TrainConfig` whose ``max_evals`` is the whole budget); with
+    ``race_at``, a race (the module's docstring)."""
     from wnchl.train import make_config
 
     share = split_budget(cfg.max_evals, k, pick_episodes)
+    if race_at is not None:
+        share = check_race(cfg.max_evals, k, pick_episodes, race_at)
     root = Path(cfg.out)
     if root.exists() and (not root.is_dir() or any(root.iterdir())):
         hint = f"; continue it with: wnchl train --resume {root}" if is_portfolio(root) else ""
@@ -115,6 +146,7 @@ def train_portfolio(
         "search_evals": share,
         "pick_episodes": pick_episodes,
         "search_seeds": [k * cfg.seed + i for i in range(k)],
+        "race_at": race_at,
         "config": cfg.to_dict(),  # the searches' common config (a resume starts a missing one)
     }
     for sub in _search_configs(cfg, manifest):
@@ -139,6 +171,11 @@ def read_manifest(root: Path) -> dict[str, Any]:
         raise RunDirError(f"{path}: not a wnchl portfolio manifest")
     if not 2 <= data["searches"] <= MAX_SEARCHES or data["search_evals"] < 1:
         raise RunDirError(f"{path}: not a wnchl portfolio manifest (bad searches / budget)")
+    race = data.get("race_at")
+    if race is not None and (
+        isinstance(race, bool) or not isinstance(race, int) or race != data["search_evals"]
+    ):
+        raise RunDirError(f"{path}: not a wnchl portfolio manifest (bad race_at)")
     return data
 
 
@@ -195,24 +232,38 @@ def _run(
         results.append(res)
         if res.interrupted:
             return PortfolioResult(root, True, results, None)
-    return PortfolioResult(root, False, results, pick(root, manifest, cfg, progress))
+    if manifest.get("race_at") is None:
+        return PortfolioResult(root, False, results, pick(root, manifest, cfg, progress))
+    # A race: the pick at race_at, then the picked search goes on alone.
+    cut = race_cut(root, manifest, cfg, progress)
+    best = cut["picked_index"]
+    where = search_dir(root, best)
+    print(
+        f"portfolio {root}: search {best + 1}/{k} picked at {manifest['race_at']} "
+        f"evaluations; on to {cut['final_evals']}",
+        file=sys.stderr,
+    )
+    res = resume(where, overrides={**overrides, "max_evals": cut["final_evals"]}, progress=progress)
+    results[best] = res
+    if res.interrupted:
+        return PortfolioResult(root, True, results, None)
+    return PortfolioResult(root, False, results, _race_pick(root, manifest, cut))
 
 
-def pick(root: Path, manifest: dict[str, Any], cfg: Any, progress: str) -> dict[str, Any]:
-    """The pick among the finished searches (read back when it was made already): their
-    episodes are as long as training's."""
+def _spent(where: Path) -> int:
+    from wnchl.rundir import read_log
+
+    log = read_log(where)
+    return int(log[-1]["evaluations"]) if log else 0
+
+
+def _validate(root: Path, manifest: dict[str, Any], cfg: Any, progress: str) -> dict[str, Any]:
+    """Every search's recommended solution on the portfolio seed's validation episodes
+    (as long as training's), and what the searches spent."""
     from wnchl.policy import load_policy
-    from wnchl.rundir import RECOMMENDED, read_log
+    from wnchl.rundir import RECOMMENDED
     from wnchl.selection import validation_pick
 
-    done = root / PICK
-    if done.exists() and (root / RECOMMENDED).exists():
-        try:
-            made = json.loads(done.read_text(encoding="utf-8"))
-        except (OSError, ValueError):
-            made = None  # damaged: the pick is made again, with the same result
-        if isinstance(made, dict) and "picked" in made:
-            return made
     items, spent = [], 0
     for i in range(manifest["searches"]):
         where = search_dir(root, i)
@@ -220,8 +271,7 @@ def pick(root: Path, manifest: dict[str, Any], cfg: Any, progress: str) -> dict[
         if not path.exists():
             raise RunDirError(f"{where}: no {RECOMMENDED}; the search is not finished")
         items.append((f"search{i}", load_policy(path)))
-        log = read_log(where)
-        spent += int(log[-1]["evaluations"]) if log else 0
+        spent += _spent(where)
     result = validation_pick(
         items,
         episodes=manifest["pick_episodes"],
@@ -232,9 +282,77 @@ def pick(root: Path, manifest: dict[str, Any], cfg: Any, progress: str) -> dict[
     )
     result["search_evaluations"] = spent
     result["total_evaluations"] = spent + result["evaluations"]
+    return result
+
+
+def _read_made(path: Path) -> dict[str, Any] | None:
+    try:
+        made = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return made if isinstance(made, dict) and "picked" in made else None
+
+
+def pick(root: Path, manifest: dict[str, Any], cfg: Any, progress: str) -> dict[str, Any]:
+    """The pick among the finished searches (read back when it was made already)."""
+    from wnchl.rundir import RECOMMENDED
+
+    done = root / PICK
+    if done.exists() and (root / RECOMMENDED).exists():
+        made = _read_made(done)  # damaged: the pick is made again, with the same result
+        if made is not None:
+            return made
+    result = _validate(root, manifest, cfg, progress)
     best = result["picked_index"]
     crash_point()  # the pick is remade until both files are there
     atomic_write(root / RECOMMENDED, (search_dir(root, best) / RECOMMENDED).read_bytes())
     crash_point()
     atomic_write(root / PICK, (json.dumps(result, indent=2) + "\n").encode())
+    return result
+
+
+def race_cut(root: Path, manifest: dict[str, Any], cfg: Any, progress: str) -> dict[str, Any]:
+    """A race's pick at ``race_at`` (read back once made: the picked search goes on from
+    there, so it could not be made again) and the picked search's final budget: what the
+    others and the pick left of ``max_evals``."""
+    done = root / CUT
+    if done.exists():
+        made = _read_made(done)
+        if made is None or not isinstance(made.get("final_evals"), int):
+            raise RunDirError(
+                f"{done}: damaged, and the picked search has gone on from it: restore the "
+                "file, or start the portfolio again"
+            )
+        return made
+    result = _validate(root, manifest, cfg, progress)
+    best, k = result["picked_index"], manifest["searches"]
+    others = sum(_spent(search_dir(root, i)) for i in range(k) if i != best)
+    result["race_at"] = manifest["race_at"]
+    result["final_evals"] = manifest["max_evals"] - result["evaluations"] - others
+    crash_point()
+    atomic_write(done, (json.dumps(result, indent=2) + "\n").encode())
+    return result
+
+
+def _race_pick(root: Path, manifest: dict[str, Any], cut: dict[str, Any]) -> dict[str, Any]:
+    """A finished race's outcome: the picked search's recommended solution, what every
+    search and the pick spent."""
+    from wnchl.rundir import RECOMMENDED
+
+    done = root / PICK
+    if done.exists() and (root / RECOMMENDED).exists():
+        made = _read_made(done)
+        if made is not None:
+            return made
+    best = cut["picked_index"]
+    spent = sum(_spent(search_dir(root, i)) for i in range(manifest["searches"]))
+    result = {
+        **cut,
+        "search_evaluations": spent,
+        "total_evaluations": spent + cut["evaluations"],
+    }
+    crash_point()  # the pick is remade until both files are there
+    atomic_write(root / RECOMMENDED, (search_dir(root, best) / RECOMMENDED).read_bytes())
+    crash_point()
+    atomic_write(done, (json.dumps(result, indent=2) + "\n").encode())
     return result

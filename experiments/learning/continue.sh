@@ -78,6 +78,21 @@ portfolio_runs 0 1 2 3 4 5
 #    ahead of transfer since the goal is the issue's number. ~6 x 20-30 min.
 [ "${BUDGET:-study}" = tiny ] || portfolio_runs 6 7 8 9 10 11
 
+# 5e. The race (wnchl train --recipe ant-fast-race: four searches to 4 000, the best on
+#    validation continued to 12 960; 25 000 in all), estimated at 1092 ± 156 from the
+#    portfolio runs' marks against 971 ± 291 for the pairs. Portfolio seeds 0-2 (their
+#    searches retrace the study runs of seeds 0-11 to 4 000). ~3 x 45 min.
+R=$OUT/portfolio/ant-fast-race
+for s in 0 1 2; do
+  [ "${BUDGET:-study}" = tiny ] && break
+  if [ -f "$R/seed$s/portfolio.json" ]; then
+    wnchl train --resume "$R/seed$s" --workers "$W" --progress lines
+  else
+    wnchl train --recipe ant-fast-race --seed "$s" --workers "$W" --out "$R/seed$s" \
+      --progress lines
+  fi
+done
+
 # 5d. The goal's second half (WNcHL M_w = 2 trained the same way keeps >= 0.83 of
 #    NcHL's score): the same searches and pairs on ant-medium WNcHL M_w = 2, seeds 0-5
 #    (the ratio of the two rows' portfolio columns). ~6 x 25-35 min.

@@ -4,7 +4,8 @@ Every flag has a config key of the same name (dashes -> underscores); precedence
 defaults < ``--recipe NAME`` < ``--config run.toml`` < flags. A recipe is a config shipped
 with the package (``--recipe list`` shows them). The run directory keeps the resolved
 config. ``--portfolio K`` runs K searches sharing ``--max-evals`` and keeps the best on
-validation episodes (:mod:`wnchl.portfolio`); ``--resume`` continues either kind.
+validation episodes (:mod:`wnchl.portfolio`; ``--race-at EVALS``: the pick is made at EVALS
+and the picked search goes on alone); ``--resume`` continues either kind.
 """
 
 from __future__ import annotations
@@ -152,6 +153,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         metavar="N",
         help="--portfolio: validation episodes a search's solution plays (10; in the budget)",
     )
+    p.add_argument(
+        "--race-at",
+        type=int,
+        default=None,
+        metavar="EVALS",
+        help="--portfolio: a race: every search runs to EVALS evaluations, the pick is made "
+        "there, and the picked search alone goes on with the rest of --max-evals",
+    )
     for flag, typ, help_ in _FLAGS:
         p.add_argument(flag, type=typ, default=None, help=help_, choices=_CHOICES.get(flag))
     p.add_argument(
@@ -258,11 +267,15 @@ def run(args: argparse.Namespace) -> int:
             episodes = several.get("pick_episodes", portfolio.DEFAULT_PICK_EPISODES)
             return _report_portfolio(
                 portfolio.train_portfolio(
-                    cfg, several["portfolio"], episodes, progress=args.progress
+                    cfg,
+                    several["portfolio"],
+                    episodes,
+                    race_at=several.get("race_at"),
+                    progress=args.progress,
                 )
             )
         if several:
-            raise ConfigError("pick_episodes goes with --portfolio K")
+            raise ConfigError(f"{next(iter(several))} goes with --portfolio K")
         result = train(cfg, progress=args.progress)
     if result.interrupted:
         print(
@@ -304,6 +317,11 @@ def _report_portfolio(result: Any) -> int:
     pick = result.pick
     for line in pick_table(pick):
         print(line)
+    if pick.get("race_at"):
+        print(
+            f"a race: picked at {pick['race_at']} evaluations; {pick['picked']} went on to "
+            f"{pick['final_evals']}"
+        )
     chosen = result.run_dir / pick["picked"]
     scores = read_scores(chosen)
     if scores:  # the searches' own held-out tests, at its last mark
