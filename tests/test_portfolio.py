@@ -238,3 +238,32 @@ def test_zoo_add_of_a_portfolio_takes_its_pick_and_counts_every_search(
     (root / portfolio.PICK).unlink()
     assert main(["zoo", "add", "toy-pf3", str(root)]) == 2
     assert "has not picked yet" in capsys.readouterr().err
+
+
+def test_an_interrupted_race_names_the_search_it_stopped_in(tmp_path: Path, capsys, monkeypatch):
+    import types
+
+    import wnchl.train as train_module
+
+    real = train_module.resume
+
+    def stopped(where, *, overrides=None, progress="auto", callback=None):
+        if overrides and "max_evals" in overrides:  # the picked search going on: Ctrl-C
+            return types.SimpleNamespace(interrupted=True)
+        return real(where, overrides=overrides, progress=progress, callback=callback)
+
+    monkeypatch.setattr(train_module, "resume", stopped)
+    root = tmp_path / "race"
+    conf = tmp_path / "run.toml"
+    conf.write_text(
+        'task = "toy-target"\nes = "es1"\npop = 6\nmax_steps = 12\nmax_evals = 60\n'
+        'plugins = ["test_es_toytask"]\nportfolio = 3\npick_episodes = 2\nrace_at = 12\n'
+    )
+    args = ["train", "--config", str(conf), "--out", str(root), "--progress", "off"]
+    assert main(args) == 130
+    best = json.loads((root / portfolio.CUT).read_text())["picked"]
+    err = capsys.readouterr().err
+    assert f"interrupted in {root / best};" in err and "wnchl train --resume" in err
+    monkeypatch.setattr(train_module, "resume", real)
+    assert main(["train", "--resume", str(root), "--progress", "off"]) == 0
+    assert f"a race: picked at 12 evaluations; {best} went on to" in capsys.readouterr().out

@@ -57,6 +57,7 @@ class PortfolioResult:
     interrupted: bool
     searches: list[Any]  # TrainResult of each search run so far
     pick: dict[str, Any] | None  # pick.json's content once every search is done
+    stopped_in: Path | None = None  # the search directory an interruption stopped in
 
 
 def is_portfolio(path: str | Path) -> bool:
@@ -231,7 +232,7 @@ def _run(
             res = resume(where, overrides=overrides, progress=progress)
         results.append(res)
         if res.interrupted:
-            return PortfolioResult(root, True, results, None)
+            return PortfolioResult(root, True, results, None, where)
     if manifest.get("race_at") is None:
         return PortfolioResult(root, False, results, pick(root, manifest, cfg, progress))
     # A race: the pick at race_at, then the picked search goes on alone.
@@ -246,7 +247,7 @@ def _run(
     res = resume(where, overrides={**overrides, "max_evals": cut["final_evals"]}, progress=progress)
     results[best] = res
     if res.interrupted:
-        return PortfolioResult(root, True, results, None)
+        return PortfolioResult(root, True, results, None, where)
     return PortfolioResult(root, False, results, _race_pick(root, manifest, cut))
 
 

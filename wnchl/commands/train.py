@@ -308,7 +308,7 @@ def _report_portfolio(result: Any) -> int:
 
     if result.interrupted:
         print(
-            f"interrupted in {result.run_dir / f'search{len(result.searches) - 1}'}; its "
+            f"interrupted in {result.stopped_in}; its "
             "checkpoint is written. "
             f"Continue with: wnchl train --resume {result.run_dir}",
             file=sys.stderr,
