@@ -46,16 +46,19 @@ terms, and ``terminated``. Found:
   BLAS/libm build (``dot``, ``arctan2``, ``sin``, ``cos``) are kept as the
   original makes them.
 
-Speed, in instructions per step (``python tools/ant_step_cost.py``, valgrind: immune
-to the load of a shared machine; ant-medium, one random NcHL genome, 300 steps): bare
-physics (``setJointMotorControlArray`` + ``stepSimulation``) 1.83 M; ``env.step`` adds
-0.51 M (28 %), of which pybullet's own query calls are 0.27 M (15 %): each of
-``getBasePositionAndOrientation``, ``getBaseVelocity``, ``getJointStates`` and
-``getLinkStates`` makes a full actual-state request (~37 k each) and ``getLinkStates``
-builds 120 tuples. The rest is the Python and NumPy arithmetic of the observation,
-kept as the original does it where bits could depend on it (``dot``, ``arctan2``,
-``sin``, ``cos``). Through pybullet's Python API the queries cannot shrink further; a
-single actual-state request needs its C API.
+Speed. ``env.step`` makes its pybullet calls in one C call where it can
+(:mod:`wnchl.tasks.ant_kernel`): the torque command, the step, one actual-state request
+read for the joints, base and 20 links, and one contact request, through pybullet's C
+API; the arithmetic below is the same either way, and so are the bits
+(``tests/test_ant_kernel.py``). Through the Python API the same work is seven calls, four
+of them the same state request and one building 120 tuples: ~21 µs a step against ~4 µs
+(2026-12-25, AVX-512 host, bare physics ~175 µs a step). Before the kernel, in
+instructions per step (``python tools/ant_step_cost.py``, valgrind: immune to the load of
+a shared machine; ant-medium, one random NcHL genome, 300 steps): bare physics
+(``setJointMotorControlArray`` + ``stepSimulation``) 1.83 M; ``env.step`` added 0.51 M
+(28 %), of which pybullet's own query calls were 0.27 M (15 %); the rest is the Python
+and NumPy arithmetic of the observation, kept as the original does it where bits could
+depend on it (``dot``, ``arctan2``, ``sin``, ``cos``).
 """
 
 from __future__ import annotations
@@ -257,6 +260,9 @@ class AntEnv(gymnasium.Env):
         )
         self._links = list(range(_N_LINKS))
         self._state_id = pb.saveState(physicsClientId=cid)
+        from wnchl.tasks.ant_kernel import StepKernel
+
+        self._kernel = StepKernel.bind(self)  # None: the Python calls (the same values)
 
     def _world_settings(self) -> None:
         cid = self._cid
@@ -315,7 +321,10 @@ class AntEnv(gymnasium.Env):
         self._feet_contact = [0.0] * 4
         self._initial_z = None
         self._steps = 0
-        obs, dist, xy = self._calc_state()
+        kernel = self._kernel
+        obs, dist, xy = self._calc_state(
+            kernel.observe() if kernel is not None else self._read_state()
+        )
         self._potential = -dist / DT
         return obs, {"x": xy[0], "y": xy[1], "qpos": q.copy()}
 
@@ -337,13 +346,18 @@ class AntEnv(gymnasium.Env):
             raise WnchlError("ant step: action contains non-finite values")
         cid = self._cid
         forces = [POWER * (-1.0 if v < -1.0 else (1.0 if v > 1.0 else v)) for v in al]
-        pb.setJointMotorControlArray(
-            self.robot, _REV, pb.TORQUE_CONTROL, forces=forces, physicsClientId=cid
-        )
-        pb.stepSimulation(physicsClientId=cid)
+        kernel = self._kernel
+        if kernel is not None:  # the same commands in one C call (ant_kernel.c)
+            raw, feet = kernel.step(forces)
+        else:
+            pb.setJointMotorControlArray(
+                self.robot, _REV, pb.TORQUE_CONTROL, forces=forces, physicsClientId=cid
+            )
+            pb.stepSimulation(physicsClientId=cid)
+            raw, feet = self._read_state(), None
         self._steps += 1
 
-        obs, dist, xy = self._calc_state()
+        obs, dist, xy = self._calc_state(raw)
         # The original adds the float32-rounded height back to the float64 initial z.
         z0 = self._initial_z
         assert z0 is not None  # set by _calc_state
@@ -356,10 +370,16 @@ class AntEnv(gymnasium.Env):
         progress = float(self._potential - potential_old)
 
         # Foot contacts seen now enter the *next* observation, as in the original.
-        touching = {c[3] for c in pb.getContactPoints(self.robot, self.floor, physicsClientId=cid)}
         fc = self._feet_contact
-        for i, link in enumerate(_FEET):
-            fc[i] = 1.0 if link in touching else 0.0
+        if feet is None:
+            touching = {
+                c[3] for c in pb.getContactPoints(self.robot, self.floor, physicsClientId=cid)
+            }
+            for i, link in enumerate(_FEET):
+                fc[i] = 1.0 if link in touching else 0.0
+        else:
+            for i in range(4):
+                fc[i] = 1.0 if feet[i] else 0.0
 
         if a.dtype == np.float64:  # np.mean's float64 arithmetic, in Python floats
             power = [abs(x * v) for x, v in zip(al, self._speeds, strict=True)]
@@ -390,6 +410,7 @@ class AntEnv(gymnasium.Env):
 
     def close(self) -> None:
         self._stepping = False
+        self._kernel = None  # its C handle dies with the connection
         if self._cid >= 0:
             pb.disconnect(physicsClientId=self._cid)
             self._cid = -1
@@ -409,18 +430,31 @@ class AntEnv(gymnasium.Env):
         return pb.getBasePositionAndOrientation(self.robot, physicsClientId=self._cid)[0]
 
     # -- observation: same expressions (and float types) as WalkerBase.calc_state -------
-    def _calc_state(self) -> tuple[np.ndarray, float, tuple[float, float]]:
+    def _read_state(self) -> list[float]:
+        """The raw state through pybullet's Python API, in ant_kernel.h's order (ANT_NOUT)."""
+        cid, robot = self._cid, self.robot
+        js = pb.getJointStates(robot, _REV, physicsClientId=cid)
+        base_pos, base_orn = pb.getBasePositionAndOrientation(robot, physicsClientId=cid)
+        pos = [ls[0] for ls in pb.getLinkStates(robot, self._links, physicsClientId=cid)]
+        lin_vel = pb.getBaseVelocity(robot, physicsClientId=cid)[0]
+        return [
+            *(s[0] for s in js),
+            *(s[1] for s in js),
+            *base_pos,
+            *base_orn,
+            *lin_vel,
+            *(p[0] for p in pos),
+            *(p[1] for p in pos),
+        ]
+
+    def _calc_state(self, raw: list[float]) -> tuple[np.ndarray, float, tuple[float, float]]:
         # Python-float arithmetic where the original uses it, NumPy calls where it
         # uses NumPy (dot, trig), so every bit agrees; see the docstring.
-        cid = self._cid
-        robot = self.robot
-        js = pb.getJointStates(robot, _REV, physicsClientId=cid)
         mid, rng = self._jmid_l, self._jrange_l
         rel = []
         for k in range(ACT_SIZE):
-            st = js[k]
-            rel.append(2 * (st[0] - mid[k]) / rng[k])
-            rel.append(0.1 * st[1])
+            rel.append(2 * (raw[k] - mid[k]) / rng[k])
+            rel.append(0.1 * raw[ACT_SIZE + k])
         j = np.array(rel, dtype=np.float32)  # unclipped: speeds and limits use these
         jl = j.tolist()
         self._j = j
@@ -428,11 +462,11 @@ class AntEnv(gymnasium.Env):
         lim = _LIMIT32
         self.joints_at_limit = len([v for v in jl[0::2] if v > lim or v < -lim])
 
-        base_pos, base_orn = pb.getBasePositionAndOrientation(robot, physicsClientId=cid)
-        pos = [ls[0] for ls in pb.getLinkStates(robot, self._links, physicsClientId=cid)]
+        base_pos = raw[16:19]
+        base_orn = raw[19:23]
         # np.mean over the original's part order: link 0, torso (base), links 1..19, floor.
-        xs = [p[0] for p in pos]
-        ys = [p[1] for p in pos]
+        xs = raw[26 : 26 + _N_LINKS]
+        ys = raw[26 + _N_LINKS : 26 + 2 * _N_LINKS]
         xs.insert(1, base_pos[0])
         ys.insert(1, base_pos[1])
         xs.append(self._floor_xyz[0])
@@ -453,8 +487,7 @@ class AntEnv(gymnasium.Env):
         rot[0, 1] = -s
         rot[1, 0] = s
         rot[1, 1] = c
-        lin_vel = pb.getBaseVelocity(robot, physicsClientId=cid)[0]
-        vx, vy, vz = np.dot(rot, lin_vel).tolist()
+        vx, vy, vz = np.dot(rot, raw[23:26]).tolist()
         vals = [
             z - self._initial_z,
             float(np.sin(angle_to_target)),
