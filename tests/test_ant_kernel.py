@@ -67,6 +67,16 @@ def test_a_table_that_is_not_the_client_array_is_refused(fresh_kernel) -> None:
         env.close()
 
 
+def test_another_pybullet_api_version_is_refused(fresh_kernel) -> None:
+    # Another SHARED_MEMORY_MAGIC_NUMBER may mean other struct layouts than the kernel's.
+    fresh_kernel.setattr(ant_kernel, "API_VERSION", ant_kernel.API_VERSION + 1)
+    env = AntEnv(seed=0)
+    try:
+        assert env._kernel is None
+    finally:
+        env.close()
+
+
 def test_a_handle_that_reads_another_world_is_refused(fresh_kernel) -> None:
     env = AntEnv(seed=0)
     try:

@@ -1,17 +1,19 @@
 """The Ant's per-step pybullet calls in one C call (``ant_kernel.c``), with the same bits.
 
-``AntEnv.step`` spends ~30 µs a step (of ~290) in seven Python calls into pybullet, four
-of them the same actual-state request, one building 120 tuples. The kernel makes the
+Through pybullet's Python API, ``AntEnv.step`` makes seven calls (~21 µs a step against
+~175 µs of physics on the AVX-512 host), four of them the same actual-state request and
+one building 120 tuples. The kernel makes the
 same commands through pybullet's C API: one torque command, the step, one actual-state
 request and one contact request, and hands back the raw values; the env's arithmetic
-on them is unchanged, so observations and rewards keep their bits (tests/test_ant.py
+on them is unchanged, so observations and rewards keep their bits (tests/test_ant_kernel.py
 steps both paths side by side).
 
 pybullet's Python module keeps its clients' C handles in a static array
 (``sPhysicsClients1`` in pybullet.c) that it does not export. Its address comes from the
 library's symbol table (PyPI's wheels keep it): the load address from an exported
 function (``dlsym`` against the same file's ``.symtab`` entry) plus the array's offset.
-The table is checked before it is trusted (an object of 1024 pointers, the client's
+The table is checked before it is trusted (pybullet's API version, whose number
+changes with the struct layouts the kernel copies; an object of 1024 pointers; the client's
 entry non-null and accepting commands, and a state read equal to Python's); if any check
 fails, or there is no C compiler, or ``WNCHL_ANT_KERNEL=0``, the env uses the Python
 calls, which give the same values.
@@ -47,6 +49,9 @@ _API = (
     "b3SetContactFilterBodyB",
     "b3GetContactPointInformation",
 )
+# The struct layouts ant_kernel.c copies are those of this SHARED_MEMORY_MAGIC_NUMBER
+# (SharedMemoryPublic.h: bumped whenever they change), which getAPIVersion() returns.
+API_VERSION = 202010061
 _CLIENTS = "sPhysicsClients1"
 _MAX_CLIENTS = 1024  # MAX_PHYSICS_CLIENTS in pybullet.c
 
@@ -101,6 +106,8 @@ def _load() -> tuple[Any, Any, Any] | None:
             output="libant_kernel.so",
         )
     except cbridge.BuildError:
+        return None
+    if pybullet.getAPIVersion() != API_VERSION:
         return None
     so = pybullet.__file__
     syms = elf_symbols(so, {*_API, _CLIENTS})
