@@ -74,9 +74,11 @@ portfolio_runs() {  # seeds "$@" to 12 500 (resumed where stopped), then every p
 }
 portfolio_runs 0 1 2 3 4 5
 
-# 5c. Three more portfolios for the goal's figure (3 so far, one of them below 1000),
-#    ahead of transfer since the goal is the number. ~6 x 20-30 min.
-[ "${BUDGET:-study}" = tiny ] || portfolio_runs 6 7 8 9 10 11
+# 5c. More portfolios for the goal's figure (3 so far, one of them below 1000),
+#    ahead of transfer since the goal is the number. ~6 x 20-30 min. Seeds 6-9
+#    first (done 2026-12-25); seeds 10 and 11 after the race (5e), which measures the
+#    candidate the first eight runs point to.
+[ "${BUDGET:-study}" = tiny ] || portfolio_runs 6 7 8 9
 
 # 5e. The race (wnchl train --recipe ant-fast-race: four searches to 4 000, the best on
 #    validation continued to 12 960; 25 000 in all), estimated at 1092 ± 156 from the
@@ -92,6 +94,9 @@ for s in 0 1 2; do
       --progress lines
   fi
 done
+
+# 5c, continued: the fifth portfolio (seeds 10 and 11).
+[ "${BUDGET:-study}" = tiny ] || portfolio_runs 10 11
 
 # 5d. The goal's second half (WNcHL M_w = 2 trained the same way keeps >= 0.83 of
 #    NcHL's score): the same searches and pairs on ant-medium WNcHL M_w = 2, seeds 0-5
