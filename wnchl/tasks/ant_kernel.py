@@ -27,6 +27,8 @@ from functools import cache
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from wnchl.errors import WnchlError
 
 HEADER = Path(__file__).with_name("ant_kernel.h")  # also the cffi cdef
@@ -154,6 +156,9 @@ class StepKernel:
         self._forces = ffi.new("double[8]")
         self._out = ffi.new("double[66]")
         self._feet = ffi.new("int[4]")
+        # numpy views: .tolist() is ~2x cheaper than ffi.unpack, and the same floats
+        self._out_np = np.frombuffer(ffi.buffer(self._out), dtype=np.float64)
+        self._feet_np = np.frombuffer(ffi.buffer(self._feet), dtype=np.intc)
 
     @classmethod
     def bind(cls, env: Any) -> StepKernel | None:
@@ -177,7 +182,7 @@ class StepKernel:
         rc = self._kernel.ant_observe(self._client, self._robot, self._rev, self._out)
         if rc < 0:
             raise WnchlError(f"ant: pybullet's state request failed (ant_kernel code {rc})")
-        return self._ffi.unpack(self._out, 66)
+        return self._out_np.tolist()
 
     def step(self, forces: list[float]) -> tuple[list[float], list[int]]:
         """Torques, one physics step, then the raw state and the 4 feet's floor contacts."""
@@ -195,4 +200,4 @@ class StepKernel:
         )
         if rc < 0:
             raise WnchlError(f"ant: a pybullet command failed (ant_kernel code {rc})")
-        return self._ffi.unpack(self._out, 66), self._ffi.unpack(self._feet, 4)
+        return self._out_np.tolist(), self._feet_np.tolist()
