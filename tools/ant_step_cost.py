@@ -7,7 +7,9 @@ step: bare physics (``setJointMotorControlArray`` + ``stepSimulation``), ``env.s
 the controller alone, the whole training episode (``run_episode``), and pybullet's
 own query calls inside ``env.step``. Instructions are not time (the controller's BLAS
 code retires more per cycle than the physics), so ``make bench`` keeps the time ratios;
-this tells which part is worth cutting. Needs valgrind (``apt-get install valgrind``)::
+this tells which part is worth cutting. ``env.step`` makes its pybullet calls in C
+(``wnchl/tasks/ant_kernel.c``) where it can; ``WNCHL_ANT_KERNEL=0`` counts the Python
+calls instead, as before the kernel. Needs valgrind (``apt-get install valgrind``)::
 
     python tools/ant_step_cost.py [--steps 300] [--model nchl|wnchl] [--task ant-medium]
 """
