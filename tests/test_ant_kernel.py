@@ -103,3 +103,16 @@ def test_elf_symbols_reads_a_symbol_table_and_ignores_other_files(tmp_path) -> N
     text = tmp_path / "not-elf.so"
     text.write_bytes(b"#!/bin/sh\n")
     assert ant_kernel.elf_symbols(str(text), {"x"}) == {}
+
+
+def test_an_unusable_build_cache_falls_back_to_the_python_calls(fresh_kernel, tmp_path, capsys):
+    blocker = tmp_path / "cache"
+    blocker.write_text("a file where the cache directory should be")
+    fresh_kernel.setenv("WNCHL_CACHE_DIR", str(blocker / "sub"))
+    env = AntEnv(seed=0)
+    try:
+        assert env._kernel is None
+        assert env.reset(seed=0)[0].shape == (28,)
+    finally:
+        env.close()
+    assert "Ant step kernel is not available here" in capsys.readouterr().err

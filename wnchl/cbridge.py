@@ -179,18 +179,27 @@ _LOADED: dict[Path, CLibrary] = {}
 
 
 def load_kernel(
-    files: dict[str, str], sources: list[str], output: str, cdef: str, clones: str, what: str
+    files: dict[str, str],
+    sources: list[str],
+    output: str,
+    cdef: str,
+    clones: str | None,
+    what: str,
+    *,
+    instead: str = "numpy",
 ) -> tuple[cffi.FFI, object] | None:
-    """(ffi, lib) of a model kernel that numpy can stand in for with the same bits (the
-    NcHL update, the WNcHL products), or None when no compiler builds it. Tried in turn:
-    gcc's dynamic vectoriser cost model (the default -O2 one leaves loops with run-time
-    trip counts scalar; neither reorders a sum) with the macro ``clones`` defined (AVX2 /
-    AVX-512 clones where the compiler makes them), the same without it, plain -O2. A
-    cache or a library that fails (an unwritable HOME) is a one-line note naming ``what``,
-    never a stop: numpy then runs, slower."""
+    """(ffi, lib) of a kernel that Python code (``instead``) can stand in for with the same
+    bits (the NcHL update, the WNcHL products, the Ant's pybullet calls), or None when no
+    compiler builds it. Tried in turn: gcc's dynamic vectoriser cost model (the default
+    -O2 one leaves loops with run-time trip counts scalar; neither reorders a sum) with
+    the macro ``clones`` defined (AVX2 / AVX-512 clones where the compiler makes them;
+    None: no such try), the same without it, plain -O2. A cache or a library that fails
+    (an unwritable HOME) is a one-line note naming ``what``, never a stop: ``instead``
+    then runs, slower."""
     dynamic = "-fvect-cost-model=dynamic"
+    tries = ((dynamic, f"-D{clones}"),) if clones else ()
     try:
-        for extra in ((dynamic, f"-D{clones}"), (dynamic,), ()):
+        for extra in (*tries, (dynamic,), ()):
             try:
                 path = build(
                     files, sources, kind="shared", output=output, flags=STRICT + OPT + extra
@@ -203,7 +212,7 @@ def load_kernel(
         return None
     except (OSError, cffi.FFIError) as exc:
         print(
-            f"note: the {what} kernel is not available here ({exc}); using numpy "
+            f"note: the {what} kernel is not available here ({exc}); using {instead} "
             "(the same results, slower)",
             file=sys.stderr,
         )

@@ -90,42 +90,43 @@ def elf_symbols(path: str, names: set[str]) -> dict[str, tuple[int, int, int]]:
 
 
 @cache
-def _load() -> tuple[Any, Any, Any] | None:
+def _load() -> tuple[Any, Any, int] | None:
     """(ffi, kernel, client table address) or None where any piece is missing."""
-    import cffi
     import pybullet
 
     from wnchl import cbridge
 
-    try:
-        path = cbridge.build(
-            {
-                "ant_kernel.c": SOURCE.read_text(encoding="utf-8"),
-                "ant_kernel.h": HEADER.read_text(encoding="utf-8"),
-            },
-            ["ant_kernel.c"],
-            kind="shared",
-            output="libant_kernel.so",
-        )
-    except cbridge.BuildError:
-        return None
     if pybullet.getAPIVersion() != API_VERSION:
         return None
+    header = HEADER.read_text(encoding="utf-8")
+    loaded = cbridge.load_kernel(
+        {"ant_kernel.c": SOURCE.read_text(encoding="utf-8"), "ant_kernel.h": header},
+        ["ant_kernel.c"],
+        "libant_kernel.so",
+        header + "".join(f"void {n}(void);" for n in _API),  # pybullet's: addresses only
+        None,
+        "Ant step",
+        instead="pybullet's Python calls",
+    )
+    if loaded is None:
+        return None
+    ffi, kernel = loaded
     so = pybullet.__file__
-    syms = elf_symbols(so, {*_API, _CLIENTS})
+    try:
+        syms = elf_symbols(so, {*_API, _CLIENTS})
+    except OSError:
+        return None
     table = syms.get(_CLIENTS)
     if table is None or table[1] != 8 * _MAX_CLIENTS or table[2] != 1:  # STT_OBJECT
         return None
-    ffi = cffi.FFI()
-    ffi.cdef(HEADER.read_text(encoding="utf-8"))
-    ffi.cdef("".join(f"void {n}(void);" for n in _API))  # addresses only, never called so
+    if not all(n in syms for n in _API):
+        return None
     lib = ffi.dlopen(so)  # pybullet is loaded already: the same mapping
     addrs = [int(ffi.cast("uintptr_t", getattr(lib, n))) for n in _API]
-    bases = {a - syms[n][0] for a, n in zip(addrs, _API, strict=True) if n in syms}
-    if len(bases) != 1 or not all(n in syms for n in _API):
+    bases = {a - syms[n][0] for a, n in zip(addrs, _API, strict=True)}
+    if len(bases) != 1:
         return None  # the file on disk is not the one mapped, or the table lies
-    kernel = ffi.dlopen(str(path))
-    if kernel.ant_bind([ffi.cast("void *", a) for a in addrs]) != 0:
+    if kernel.ant_bind([ffi.cast("void *", a) for a in addrs]) != 0:  # type: ignore[attr-defined]
         return None
     return ffi, kernel, bases.pop() + table[0]
 
