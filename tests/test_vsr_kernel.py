@@ -198,6 +198,20 @@ def test_no_compiler_falls_back_to_the_reference(monkeypatch):
         kernel._load.cache_clear()
 
 
+def test_an_unusable_build_cache_falls_back_to_the_reference(monkeypatch, tmp_path, capsys):
+    blocker = tmp_path / "cache"
+    blocker.write_text("a file where the cache directory should be")
+    monkeypatch.setenv("WNCHL_CACHE_DIR", str(blocker / "sub"))
+    kernel._load.cache_clear()
+    try:
+        env = make_task("vsr-worm-low", terrain="flat").make_env(0)
+        env.reset(seed=0)
+        assert env._kernel is None
+        assert "VSR step kernel is not available here" in capsys.readouterr().err
+    finally:
+        kernel._load.cache_clear()
+
+
 def test_env_variable_turns_the_kernel_off(monkeypatch):
     monkeypatch.setenv("WNCHL_VSR_KERNEL", "0")
     assert kernel.load() is None

@@ -187,19 +187,23 @@ def load_kernel(
     what: str,
     *,
     instead: str = "numpy",
+    vectorise: bool = True,
 ) -> tuple[cffi.FFI, object] | None:
     """(ffi, lib) of a kernel that Python code (``instead``) can stand in for with the same
     bits (the NcHL update, the WNcHL products, the Ant's pybullet calls), or None when no
     compiler builds it. Tried in turn: gcc's dynamic vectoriser cost model (the default
     -O2 one leaves loops with run-time trip counts scalar; neither reorders a sum) with
     the macro ``clones`` defined (AVX2 / AVX-512 clones where the compiler makes them;
-    None: no such try), the same without it, plain -O2. A cache or a library that fails
-    (an unwritable HOME) is a one-line note naming ``what``, never a stop: ``instead``
-    then runs, slower."""
+    None: no such try), the same without it, plain -O2 (only that with ``vectorise``
+    False). A cache or a library that fails (an unwritable HOME) is a one-line note naming
+    ``what``, never a stop: ``instead`` then runs, slower."""
     dynamic = "-fvect-cost-model=dynamic"
-    tries = ((dynamic, f"-D{clones}"),) if clones else ()
+    tries: list[tuple[str, ...]] = []
+    if vectorise:
+        tries += [(dynamic, f"-D{clones}")] if clones else []
+        tries.append((dynamic,))
     try:
-        for extra in (*tries, (dynamic,), ()):
+        for extra in (*tries, ()):
             try:
                 path = build(
                     files, sources, kind="shared", output=output, flags=STRICT + OPT + extra

@@ -25,24 +25,20 @@ SOURCE = Path(__file__).with_name("vsr_kernel.c")
 
 @cache
 def _load() -> tuple[Any, Any] | None:
-    import cffi
-
     from wnchl import cbridge
 
-    text = SOURCE.read_text(encoding="utf-8")
     header = HEADER.read_text(encoding="utf-8")
-    try:
-        path = cbridge.build(
-            {"vsr_kernel.c": text, "vsr_kernel.h": header},
-            ["vsr_kernel.c"],
-            kind="shared",
-            output="libvsr_kernel.so",
-        )
-    except cbridge.BuildError:
-        return None
-    ffi = cffi.FFI()
-    ffi.cdef(header)
-    return ffi, ffi.dlopen(str(path))
+    # Plain -O2, as the kernel's figures were measured (docs/vsr.md, "Speed").
+    return cbridge.load_kernel(
+        {"vsr_kernel.c": SOURCE.read_text(encoding="utf-8"), "vsr_kernel.h": header},
+        ["vsr_kernel.c"],
+        "libvsr_kernel.so",
+        header,
+        None,
+        "VSR step",
+        instead="the numpy reference",
+        vectorise=False,
+    )
 
 
 def load() -> tuple[Any, Any] | None:
