@@ -294,22 +294,31 @@ def _read_made(path: Path) -> dict[str, Any] | None:
     return made if isinstance(made, dict) and "picked" in made else None
 
 
-def pick(root: Path, manifest: dict[str, Any], cfg: Any, progress: str) -> dict[str, Any]:
-    """The pick among the finished searches (read back when it was made already)."""
+def _made_pick(root: Path) -> dict[str, Any] | None:
+    """pick.json's result when the pick and its policy copy are both written (a damaged
+    pick.json is None: the pick is made again, with the same result)."""
     from wnchl.rundir import RECOMMENDED
 
     done = root / PICK
-    if done.exists() and (root / RECOMMENDED).exists():
-        made = _read_made(done)  # damaged: the pick is made again, with the same result
-        if made is not None:
-            return made
-    result = _validate(root, manifest, cfg, progress)
-    best = result["picked_index"]
+    return _read_made(done) if done.exists() and (root / RECOMMENDED).exists() else None
+
+
+def _write_pick(root: Path, result: dict[str, Any]) -> dict[str, Any]:
+    """The picked search's recommended solution copied up, then pick.json."""
+    from wnchl.rundir import RECOMMENDED
+
+    best = search_dir(root, result["picked_index"])
     crash_point()  # the pick is remade until both files are there
-    atomic_write(root / RECOMMENDED, (search_dir(root, best) / RECOMMENDED).read_bytes())
+    atomic_write(root / RECOMMENDED, (best / RECOMMENDED).read_bytes())
     crash_point()
     atomic_write(root / PICK, (json.dumps(result, indent=2) + "\n").encode())
     return result
+
+
+def pick(root: Path, manifest: dict[str, Any], cfg: Any, progress: str) -> dict[str, Any]:
+    """The pick among the finished searches (read back when it was made already)."""
+    made = _made_pick(root)
+    return made if made is not None else _write_pick(root, _validate(root, manifest, cfg, progress))
 
 
 def race_cut(root: Path, manifest: dict[str, Any], cfg: Any, progress: str) -> dict[str, Any]:
@@ -338,22 +347,9 @@ def race_cut(root: Path, manifest: dict[str, Any], cfg: Any, progress: str) -> d
 def _race_pick(root: Path, manifest: dict[str, Any], cut: dict[str, Any]) -> dict[str, Any]:
     """A finished race's outcome: the picked search's recommended solution, what every
     search and the pick spent."""
-    from wnchl.rundir import RECOMMENDED
-
-    done = root / PICK
-    if done.exists() and (root / RECOMMENDED).exists():
-        made = _read_made(done)
-        if made is not None:
-            return made
-    best = cut["picked_index"]
+    made = _made_pick(root)
+    if made is not None:
+        return made
     spent = sum(_spent(search_dir(root, i)) for i in range(manifest["searches"]))
-    result = {
-        **cut,
-        "search_evaluations": spent,
-        "total_evaluations": spent + cut["evaluations"],
-    }
-    crash_point()  # the pick is remade until both files are there
-    atomic_write(root / RECOMMENDED, (search_dir(root, best) / RECOMMENDED).read_bytes())
-    crash_point()
-    atomic_write(done, (json.dumps(result, indent=2) + "\n").encode())
-    return result
+    result = {**cut, "search_evaluations": spent, "total_evaluations": spent + cut["evaluations"]}
+    return _write_pick(root, result)
