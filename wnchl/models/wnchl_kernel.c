@@ -40,6 +40,53 @@
 #define WK_BEFORE WK_CAT(wk_before_, WK_TAG)
 #define WK_AFTER WK_CAT(wk_after_, WK_TAG)
 
+/* h0 = sum_r s[r] v_r and h1 = sum_r t[r] v_r over the first ``rows`` rows of v (row
+ * stride ldv), row 0 first and then four rows a pass: the order the products' and the
+ * window's bits both follow (numpy's fallbacks sum the same way). Inlined into each
+ * target clone of its callers. */
+#if defined(__GNUC__) || defined(__clang__)
+__attribute__((always_inline))
+#endif
+static inline void wk_combine(const WK_REAL *restrict s, const WK_REAL *restrict t,
+                              const WK_REAL *restrict v, uint32_t ldv, uint32_t rows,
+                              uint32_t n_out, WK_REAL *restrict h0, WK_REAL *restrict h1)
+{
+    uint32_t r, j;
+    for (j = 0; j < n_out; j++) {
+        h0[j] = s[0] * v[j];
+        h1[j] = t[0] * v[j];
+    }
+    for (r = 1; r + 3 < rows; r += 4) {
+        const WK_REAL sa = s[r], sb = s[r + 1], sc = s[r + 2], sd = s[r + 3];
+        const WK_REAL ta = t[r], tb = t[r + 1], tc = t[r + 2], td = t[r + 3];
+        const WK_REAL *restrict va = v + (size_t)r * ldv;
+        const WK_REAL *restrict vb = va + ldv;
+        const WK_REAL *restrict vc = vb + ldv;
+        const WK_REAL *restrict vd = vc + ldv;
+        for (j = 0; j < n_out; j++) {
+            WK_REAL p = h0[j], q = h1[j];
+            p += sa * va[j];
+            q += ta * va[j];
+            p += sb * vb[j];
+            q += tb * vb[j];
+            p += sc * vc[j];
+            q += tc * vc[j];
+            p += sd * vd[j];
+            q += td * vd[j];
+            h0[j] = p;
+            h1[j] = q;
+        }
+    }
+    for (; r < rows; r++) {
+        const WK_REAL sr = s[r], tr = t[r];
+        const WK_REAL *restrict vr = v + (size_t)r * ldv;
+        for (j = 0; j < n_out; j++) {
+            h0[j] += sr * vr[j];
+            h1[j] += tr * vr[j];
+        }
+    }
+}
+
 WK_CLONE_ATTR void WK_NAME(const WK_REAL *restrict x, const WK_REAL *restrict eta, const WK_REAL *restrict et,
              uint32_t lde, uint32_t n_in, uint32_t rows, const WK_REAL *restrict v, uint32_t ldv,
              const WK_REAL *restrict eta_post, uint32_t n_out, WK_REAL *restrict s,
@@ -86,39 +133,7 @@ WK_CLONE_ATTR void WK_NAME(const WK_REAL *restrict x, const WK_REAL *restrict et
         }
     }
 
-    for (j = 0; j < n_out; j++) {
-        z[j] = s[0] * v[j];
-        h1[j] = t[0] * v[j];
-    }
-    for (r = 1; r + 3 < rows; r += 4) {
-        const WK_REAL sa = s[r], sb = s[r + 1], sc = s[r + 2], sd = s[r + 3];
-        const WK_REAL ta = t[r], tb = t[r + 1], tc = t[r + 2], td = t[r + 3];
-        const WK_REAL *restrict va = v + (size_t)r * ldv;
-        const WK_REAL *restrict vb = va + ldv;
-        const WK_REAL *restrict vc = vb + ldv;
-        const WK_REAL *restrict vd = vc + ldv;
-        for (j = 0; j < n_out; j++) {
-            WK_REAL h0j = z[j], h1j = h1[j];
-            h0j += sa * va[j];
-            h1j += ta * va[j];
-            h0j += sb * vb[j];
-            h1j += tb * vb[j];
-            h0j += sc * vc[j];
-            h1j += tc * vc[j];
-            h0j += sd * vd[j];
-            h1j += td * vd[j];
-            z[j] = h0j;
-            h1[j] = h1j;
-        }
-    }
-    for (; r < rows; r++) {
-        const WK_REAL sr = s[r], tr = t[r];
-        const WK_REAL *restrict vr = v + (size_t)r * ldv;
-        for (j = 0; j < n_out; j++) {
-            z[j] += sr * vr[j];
-            h1[j] += tr * vr[j];
-        }
-    }
+    wk_combine(s, t, v, ldv, rows, n_out, z, h1);
     for (j = 0; j < n_out; j++) {
         z[j] = z[j] + eta_post[j] * h1[j];
     }
@@ -444,42 +459,7 @@ WK_CLONE_ATTR void WK_WINDOW(const WK_REAL *restrict cur, uint32_t n, uint32_t p
 #endif
         }
 
-        {
-            const WK_REAL *restrict wq = win + post;
-            for (j = 0; j < n_out; j++) {
-                h0[j] = g0[0] * wq[j];
-                h1[j] = g1[0] * wq[j];
-            }
-            for (s = 1; s + 3 < k; s += 4) {
-                const WK_REAL sa = g0[s], sb = g0[s + 1], sc = g0[s + 2], sd = g0[s + 3];
-                const WK_REAL ta = g1[s], tb = g1[s + 1], tc = g1[s + 2], td = g1[s + 3];
-                const WK_REAL *restrict va = wq + (size_t)s * n;
-                const WK_REAL *restrict vb = va + n;
-                const WK_REAL *restrict vc = vb + n;
-                const WK_REAL *restrict vd = vc + n;
-                for (j = 0; j < n_out; j++) {
-                    WK_REAL p = h0[j], q = h1[j];
-                    p += sa * va[j];
-                    q += ta * va[j];
-                    p += sb * vb[j];
-                    q += tb * vb[j];
-                    p += sc * vc[j];
-                    q += tc * vc[j];
-                    p += sd * vd[j];
-                    q += td * vd[j];
-                    h0[j] = p;
-                    h1[j] = q;
-                }
-            }
-            for (; s < k; s++) {
-                const WK_REAL sr = g0[s], tr = g1[s];
-                const WK_REAL *restrict vr = wq + (size_t)s * n;
-                for (j = 0; j < n_out; j++) {
-                    h0[j] += sr * vr[j];
-                    h1[j] += tr * vr[j];
-                }
-            }
-        }
+        wk_combine(g0, g1, win + post, n, k, n_out, h0, h1);
 
         for (r = 0; r < 6; r++) {
             c6[r] = wk_lane_dot(cfm + (size_t)r * n + pre, x, n_in);
