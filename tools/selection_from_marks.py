@@ -109,16 +109,20 @@ def nearest_mark(runs: list[dict[int, np.ndarray]], target: float) -> int:
     return max((m for m in marks if m <= target), default=min(marks))
 
 
-def study(root: Path, arms: list[str] | None, budget: int) -> list[dict]:
-    rows = []
+def arm_marks(root: Path, arms: list[str] | None) -> list[tuple[Path, list[dict]]]:
+    """Per arm directory under ``root`` (``arms`` only, if given): its seed runs' marks."""
+    out = []
     for arm_dir in sorted(p for p in root.iterdir() if p.is_dir()):
         if arms and arm_dir.name not in arms:
             continue
-        runs = [
-            read_marks(d)
-            for d in sorted(arm_dir.glob("seed*"))
-            if (d / "test_scores.jsonl").exists()
-        ]
+        seeds = sorted(arm_dir.glob("seed*"))
+        out.append((arm_dir, [read_marks(d) for d in seeds if (d / "test_scores.jsonl").exists()]))
+    return out
+
+
+def study(root: Path, arms: list[str] | None, budget: int) -> list[dict]:
+    rows = []
+    for arm_dir, runs in arm_marks(root, arms):
         full = [r for r in runs if budget in r]
         if not full:
             continue
@@ -349,14 +353,7 @@ def _race_table(
     """Races of k runs picked at race_at and continued to final, beside the better of two
     runs at final, from the marks on disk."""
     rows = []
-    for arm_dir in sorted(p for p in root.iterdir() if p.is_dir()):
-        if arms and arm_dir.name not in arms:
-            continue
-        runs = [
-            read_marks(d)
-            for d in sorted(arm_dir.glob("seed*"))
-            if (d / "test_scores.jsonl").exists()
-        ]
+    for arm_dir, runs in arm_marks(root, arms):
         race = race_of_k(runs, k, race_at, final)
         if not race:
             continue
