@@ -298,27 +298,27 @@ static WK_REAL wk_lane_dot(const WK_REAL *restrict u, const WK_REAL *restrict v,
     uint32_t i = 0;
 #if WK_VECTORS
     wk_v8 a0 = {0}, a1 = {0};
+/* One chunk of 16 terms of u · v (pu, pv: its first elements) into the lanes a0, a1. */
+#define WK_DOT_CHUNK(pu, pv)                                                             \
+    do {                                                                                 \
+        wk_v8 u0_, u1_, v0_, v1_;                                                        \
+        WK_LOAD(u0_, (pu));                                                              \
+        WK_LOAD(u1_, (pu) + 8);                                                          \
+        WK_LOAD(v0_, (pv));                                                              \
+        WK_LOAD(v1_, (pv) + 8);                                                          \
+        a0 += u0_ * v0_;                                                                 \
+        a1 += u1_ * v1_;                                                                 \
+    } while (0)
     for (; i < full; i += WK_LANES) {
-        wk_v8 u0, u1, v0, v1;
-        WK_LOAD(u0, u + i);
-        WK_LOAD(u1, u + i + 8);
-        WK_LOAD(v0, v + i);
-        WK_LOAD(v1, v + i + 8);
-        a0 += u0 * v0;
-        a1 += u1 * v1;
+        WK_DOT_CHUNK(u + i, v + i);
     }
     if (i < n) {
         WK_REAL ut[WK_LANES], vt[WK_LANES];
-        wk_v8 u0, u1, v0, v1;
         WK_TAIL(ut, u, i, n);
         WK_TAIL(vt, v, i, n);
-        WK_LOAD(u0, ut);
-        WK_LOAD(u1, ut + 8);
-        WK_LOAD(v0, vt);
-        WK_LOAD(v1, vt + 8);
-        a0 += u0 * v0;
-        a1 += u1 * v1;
+        WK_DOT_CHUNK(ut, vt);
     }
+#undef WK_DOT_CHUNK
     {
         WK_REAL out;
         WK_TREE(out, a0 + a1);
@@ -389,47 +389,38 @@ WK_CLONE_ATTR void WK_WINDOW(const WK_REAL *restrict cur, uint32_t n, uint32_t p
             {
                 wk_v8 a0 = {0}, a1 = {0}, b0 = {0}, b1 = {0};
                 wk_v8 c0 = {0}, c1 = {0}, d0 = {0}, d1 = {0};
+/* One chunk of 16 pre neurons (px, py: x0 and x1 there; pr, pn: the two window rows)
+ * into the four sums' lanes: each load serves two of them. */
+#define WK_WINDOW_CHUNK(px, py, pr, pn)                                                  \
+    do {                                                                                 \
+        wk_v8 xa, xb, ya, yb, ra, rb, na, nb;                                            \
+        WK_LOAD(xa, (px));                                                               \
+        WK_LOAD(xb, (px) + 8);                                                           \
+        WK_LOAD(ya, (py));                                                               \
+        WK_LOAD(yb, (py) + 8);                                                           \
+        WK_LOAD(ra, (pr));                                                               \
+        WK_LOAD(rb, (pr) + 8);                                                           \
+        WK_LOAD(na, (pn));                                                               \
+        WK_LOAD(nb, (pn) + 8);                                                           \
+        a0 += xa * ra;                                                                   \
+        a1 += xb * rb;                                                                   \
+        b0 += ya * ra;                                                                   \
+        b1 += yb * rb;                                                                   \
+        c0 += xa * na;                                                                   \
+        c1 += xb * nb;                                                                   \
+        d0 += ya * na;                                                                   \
+        d1 += yb * nb;                                                                   \
+    } while (0)
                 for (; i < full; i += WK_LANES) {
-                    wk_v8 xa, xb, ya, yb, ra, rb, na, nb;
-                    WK_LOAD(xa, x0 + i);
-                    WK_LOAD(xb, x0 + i + 8);
-                    WK_LOAD(ya, x1 + i);
-                    WK_LOAD(yb, x1 + i + 8);
-                    WK_LOAD(ra, row + i);
-                    WK_LOAD(rb, row + i + 8);
-                    WK_LOAD(na, nxt + i);
-                    WK_LOAD(nb, nxt + i + 8);
-                    a0 += xa * ra;
-                    a1 += xb * rb;
-                    b0 += ya * ra;
-                    b1 += yb * rb;
-                    c0 += xa * na;
-                    c1 += xb * nb;
-                    d0 += ya * na;
-                    d1 += yb * nb;
+                    WK_WINDOW_CHUNK(x0 + i, x1 + i, row + i, nxt + i);
                 }
                 if (i < n_in) {
                     WK_REAL rt[WK_LANES], nt[WK_LANES];
-                    wk_v8 xa, xb, ya, yb, ra, rb, na, nb;
                     WK_TAIL(rt, row, i, n_in);
                     WK_TAIL(nt, nxt, i, n_in);
-                    WK_LOAD(xa, xt0);
-                    WK_LOAD(xb, xt0 + 8);
-                    WK_LOAD(ya, xt1);
-                    WK_LOAD(yb, xt1 + 8);
-                    WK_LOAD(ra, rt);
-                    WK_LOAD(rb, rt + 8);
-                    WK_LOAD(na, nt);
-                    WK_LOAD(nb, nt + 8);
-                    a0 += xa * ra;
-                    a1 += xb * rb;
-                    b0 += ya * ra;
-                    b1 += yb * rb;
-                    c0 += xa * na;
-                    c1 += xb * nb;
-                    d0 += ya * na;
-                    d1 += yb * nb;
+                    WK_WINDOW_CHUNK(xt0, xt1, rt, nt);
                 }
+#undef WK_WINDOW_CHUNK
                 WK_TREE(g0[s], a0 + a1);
                 WK_TREE(g1[s], b0 + b1);
                 if (two) {
