@@ -96,6 +96,21 @@ for s in 0 1 2; do
   fi
 done
 
+# 5f. The goal's second half with the goal's own recipe: the race on ant-medium WNcHL
+#    M_w = 2 (the same seeds as 5e, so race seed s of WNcHL stands beside race seed s of
+#    NcHL). Added 2026-12-25 ahead of 5c/5d: a race costs what one 25 000 run costs and
+#    gives the ratio "trained the same way" directly. ~3 x 45 min.
+R=$OUT/portfolio/ant-fast-race-wnchl2
+for s in 0 1 2; do
+  [ "${BUDGET:-study}" = tiny ] && break
+  if [ -f "$R/seed$s/portfolio.json" ]; then
+    wnchl train --resume "$R/seed$s" --workers "$W" --progress lines
+  else
+    wnchl train --recipe ant-fast-race --model wnchl --mw 2 --seed "$s" --workers "$W" \
+      --out "$R/seed$s" --progress lines
+  fi
+done
+
 # 5c, continued: the fifth portfolio (seeds 10 and 11).
 [ "${BUDGET:-study}" = tiny ] || portfolio_runs 10 11
 
