@@ -197,8 +197,9 @@ def test_a_batch_member_is_bitwise_independent_of_the_batch(model: str, mw, dtyp
     # What lets training step several genomes as one batch: the same policy gives bitwise
     # the same actions whatever the batch size, its position and the other members.
     rng = np.random.default_rng(14)
-    # NcHL: a 130 x 130 layer folds its deferred updates with per-controller gemm, the
-    # small ones with a batched product; 30 steps cross several folds.
+    # NcHL: 30 steps cross several folds of the deferred updates (in C member by member;
+    # without a compiler, a 130 x 130 layer by per-controller gemm, the small ones by a
+    # batched product).
     sizes = (3, 130, 130, 2) if model == "nchl" else (4, 9, 6, 3)
     shape = Net(sizes).table_shape(model)
 

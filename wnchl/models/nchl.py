@@ -2,17 +2,21 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from scipy.linalg import blas
 
 from wnchl.errors import WnchlError
+from wnchl.models import nchl_fold
 from wnchl.models.base import PlasticBase, vecmat
 from wnchl.models.nchl_update import NetUpdate
 from wnchl.models.options import DEFAULT_OPTIONS, ControllerOptions
 
-# When a batch folds its deferred updates in: layers with at most this many weights use
-# numpy's batched matmul (product into a buffer, then add), larger ones one in-place gemm
-# per controller (half the memory traffic, but a Python loop over the batch).
+# When a batch folds its deferred updates in without the C fold (nchl_fold.py): layers
+# with at most this many weights use numpy's batched matmul (product into a buffer, then
+# add), larger ones one in-place gemm per controller (half the memory traffic, but a
+# Python loop over the batch).
 SMALL_LAYER = 16384
 
 
@@ -43,7 +47,9 @@ class NcHL(PlasticBase):
     with the running sum of the activations. The pending sum is rank 6 + 2F (not 8F):
     the forward pass adds its contribution ``½(x·U)Vᵀ`` (as WNcHL does), and every F steps
     one rank-(6 + 2F) product per controller folds it into W. Same mathematics, rounding
-    differs by ~1e-16 relative. ``flush_every`` sets F (default 1 for a single controller,
+    differs by ~1e-16 relative. The fold runs in C (:mod:`wnchl.models.nchl_fold`, every
+    sum in a fixed order) on W or Wᵀ, whichever has the longer rows; without a compiler,
+    with numpy's products. ``flush_every`` sets F (default 1 for a single controller,
     8 for any batch, whatever its size: a member's arithmetic never depends on the batch
     or on the other members). Reading ``weights`` folds pending updates first.
     """
@@ -75,13 +81,16 @@ class NcHL(PlasticBase):
             self._w = [np.empty((p, *w.shape), dtype=self.dtype) for w in self._w0]
             self._init_single()
         else:
-            # (P, n_in, n_out) views whose per-controller slices are Fortran-contiguous,
-            # so the deferred fold can gemm into them (scipy would silently copy otherwise).
+            # (P, n_in, n_out) views. The C fold adds into rows: W's when n_out >= n_in,
+            # else Wᵀ's (stored C-ordered). numpy's fold runs gemm into per-controller slices,
+            # which must then be Fortran-contiguous (scipy would silently copy otherwise).
+            self._fold_lib = nchl_fold.load()
             self._w = [
-                np.empty((p, w.shape[1], w.shape[0]), dtype=self.dtype).transpose(0, 2, 1)
+                np.empty((p, *w.shape), dtype=self.dtype)
+                if self._fold_lib is not None and w.shape[1] >= w.shape[0]
+                else np.empty((p, w.shape[1], w.shape[0]), dtype=self.dtype).transpose(0, 2, 1)
                 for w in self._w0
             ]
-            assert all(w[0].flags.f_contiguous for w in self._w)
             self._init_deferred()
         self.reset()
 
@@ -159,15 +168,20 @@ class NcHL(PlasticBase):
         self._sum = np.zeros((p, net.n_neurons), dtype=dt)  # S
         self._a = np.zeros((p, net.n_neurons), dtype=dt)  # this step's activations
         off = net.neuron_offsets
-        self._layers = [  # per layer: neuron slice, UT / VT column views, Wᵀ increment buffer
-            (
-                slice(off[l], off[l + 1]),
-                self._ut[:, :, off[l - 1] : off[l]],
-                self._vt[:, :, off[l] - n0 : off[l + 1] - n0],
-                np.empty((p, w.shape[1], w.shape[0]), dtype=dt) if w.size <= SMALL_LAYER else None,
-            )
-            for l, w in enumerate(self._w0, start=1)
-        ]
+        self._layers = []  # per layer: neuron slice, UT / VT column views, its fold
+        for l, w in enumerate(self._w, start=1):
+            ut = self._ut[:, :, off[l - 1] : off[l]]
+            vt = self._vt[:, :, off[l] - n0 : off[l + 1] - n0]
+            fold: Any
+            if self._fold_lib is None:  # numpy: a Wᵀ increment buffer for small layers
+                fold = (
+                    np.empty((p, w.shape[2], w.shape[1]), dt) if w[0].size <= SMALL_LAYER else None
+                )
+            elif w.flags.c_contiguous:
+                fold = nchl_fold.LayerFold(self._fold_lib, w, ut, vt)  # W's rows
+            else:
+                fold = nchl_fold.LayerFold(self._fold_lib, w.transpose(0, 2, 1), vt, ut)
+            self._layers.append((slice(off[l], off[l + 1]), ut, vt, fold))
 
     def flush(self) -> None:
         """Fold the deferred updates into the weights."""
@@ -176,8 +190,11 @@ class NcHL(PlasticBase):
         k = 6 + 2 * self._pending
         gemm = self._gemm
         np.multiply(self._vd, self.dtype.type(self._pending), out=self._vt[:, 4:6])
-        for w, (_, ut, vt, dwt) in zip(self._w, self._layers, strict=True):
-            ut, vt = ut[:, :k], vt[:, :k]
+        for w, (_, ut, vt, fold) in zip(self._w, self._layers, strict=True):
+            if isinstance(fold, nchl_fold.LayerFold):
+                fold(k)
+                continue
+            ut, vt, dwt = ut[:, :k], vt[:, :k], fold
             if dwt is not None:
                 # Work on Wᵀ, whose storage is C-ordered, so the product and the add both
                 # run over contiguous memory: Wᵀ += VT (½UT)ᵀ.
