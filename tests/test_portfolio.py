@@ -267,3 +267,39 @@ def test_an_interrupted_race_names_the_search_it_stopped_in(tmp_path: Path, caps
     monkeypatch.setattr(train_module, "resume", real)
     assert main(["train", "--resume", str(root), "--progress", "off"]) == 0
     assert f"a race: picked at 12 evaluations; {best} went on to" in capsys.readouterr().out
+
+
+def test_plot_draws_a_portfolio_panel_from_its_files(tmp_path: Path, capsys) -> None:
+    import pytest
+
+    pytest.importorskip("matplotlib")
+    from wnchl.commands.plot_portfolio import portfolio_data
+    from wnchl.heldout import read_scores
+
+    root = tmp_path / "race"
+    portfolio.train_portfolio(
+        _cfg(root, test_every=6, test_episodes=2), 3, 2, race_at=12, progress="off"
+    )
+    data = portfolio_data(root)
+    cut = json.loads((root / portfolio.CUT).read_text())
+    assert data["race_at"] == 12 and data["picked"] == cut["picked_index"]
+    assert data["validation"] == [p["mean"] for p in cut["policies"]]
+    for i, (x, y) in enumerate(data["searches"]):  # every search's own marks
+        scores = read_scores(root / f"search{i}")
+        assert list(x) == sorted(scores) and list(y) == [scores[m]["mean"] for m in sorted(scores)]
+        assert x[-1] > 12 if i == data["picked"] else x[-1] == 12  # only the pick goes on
+    png = tmp_path / "race.png"
+    capsys.readouterr()
+    assert main(["plot", str(root), str(root / "search0"), "--out", str(png)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "not both" in err
+    assert main(["plot", str(root), "--out", str(png)]) == 0
+    assert png.stat().st_size > 1000 and "1 portfolio(s)" in capsys.readouterr().out
+    # Before any pick, what is on disk is drawn; a damaged cut is one line.
+    (root / portfolio.PICK).unlink()
+    (root / portfolio.CUT).write_text("{")
+    assert main(["plot", str(root), "--out", str(png)]) == 2
+    assert "cut.json: unreadable pick" in capsys.readouterr().err
+    (root / portfolio.CUT).unlink()
+    assert portfolio_data(root)["picked"] is None
+    assert main(["plot", str(root), "--out", str(png)]) == 0

@@ -95,6 +95,8 @@ for s in 0 1 2; do
       --progress lines
   fi
 done
+[ "${BUDGET:-study}" = tiny ] || wnchl plot "$R"/seed* --out "$R/races.png" \
+  || echo "note: no race figure (wnchl plot needs matplotlib)"
 
 # 5f. The goal's second half with the goal's own recipe: the race on ant-medium WNcHL
 #    M_w = 2 (the same seeds as 5e, so race seed s of WNcHL stands beside race seed s of
@@ -110,6 +112,8 @@ for s in 0 1 2; do
       --out "$R/seed$s" --progress lines
   fi
 done
+[ "${BUDGET:-study}" = tiny ] || wnchl plot "$R"/seed* --out "$R/races.png" \
+  || echo "note: no race figure (wnchl plot needs matplotlib)"
 
 # 5c, continued: the fifth portfolio (seeds 10 and 11).
 [ "${BUDGET:-study}" = tiny ] || portfolio_runs 10 11

@@ -7,6 +7,10 @@ different units (VSR: metres, the Ant: its progress reward, Gymnasium: the env's
 never share an axis: each unit gets its own panel, labelled with it.
 ``--metric test`` plots the held-out test mean at each mark instead (runs trained with
 ``--test-every N``, and the learning study's: ``RUN/test_scores.jsonl``).
+Portfolio directories (``wnchl train --portfolio K``, the recipes ``ant-fast-pair`` and
+``ant-fast-race``) get one panel each: every search's held-out test curve against its
+evaluations, each search's validation mean where the pick was made, and the picked
+search's last score (``--metric`` and ``--x`` do not apply to them).
 Needs matplotlib (``pip install 'wnchl[plot]'``).
 """
 
@@ -118,6 +122,26 @@ def group_runs(runs: list[str], metric: str, x: str) -> dict[str, dict[str, Any]
     return out
 
 
+def _portfolios(runs: list[str]) -> bool:
+    """True when every directory is a portfolio's, False when none is; a mix is an error,
+    as is a directory given twice."""
+    from wnchl.portfolio import is_portfolio
+
+    seen: dict[Path, str] = {}
+    for run in runs:
+        real = Path(run).resolve()
+        if real in seen:
+            raise WnchlError(f"{run}: given twice (also as {seen[real]})")
+        seen[real] = run
+    kinds = {is_portfolio(r) for r in runs}
+    if len(kinds) > 1:
+        raise WnchlError(
+            "portfolio directories are drawn one panel each, runs as curves: give either "
+            "portfolios or runs, not both"
+        )
+    return kinds == {True}
+
+
 def _test_curve(run: str, x: str) -> tuple[np.ndarray, np.ndarray]:
     """(x, held-out test mean) at each of the run's marks; x is the mark (evaluations)
     or the generation the mark's solution came from."""
@@ -157,6 +181,11 @@ def run(args: argparse.Namespace) -> int:
     from wnchl.tasks.base import fitness_label
 
     out = check_output_file(args.out, "--out")
+    if _portfolios(args.runs):
+        from wnchl.commands.plot_portfolio import figure
+
+        print(figure(args.runs, out, args.title))
+        return 0
     try:
         groups = group_runs(args.runs, args.metric, args.x)
     except BaseException:
