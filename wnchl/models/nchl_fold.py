@@ -58,13 +58,18 @@ class LayerFold:
     fixed at construction: ``m`` (P, rows, n) C-contiguous, ``a`` (P, R, rows) and ``b``
     (P, R, n) with unit last strides, W's type; ``k`` ≤ R is given per call."""
 
-    def __init__(self, lib: tuple[Any, Any], m: np.ndarray, a: np.ndarray, b: np.ndarray):
+    def __init__(self, lib: tuple[Any, Any], m: np.ndarray, a: np.ndarray, b: np.ndarray) -> None:
         ffi, c = lib
         p, rows, n = m.shape
-        if not m.flags.c_contiguous:
-            raise ValueError("m must be C-contiguous (P, rows, n)")
+        if m.dtype not in (np.float32, np.float64) or not m.flags.c_contiguous:
+            raise ValueError("m must be a C-contiguous (P, rows, n) float32 or float64 array")
         for name, x, shape in (("a", a, (p, a.shape[1], rows)), ("b", b, (p, a.shape[1], n))):
-            if x.shape != shape or x.strides[-1] != x.itemsize or x.dtype != m.dtype:
+            if (
+                x.shape != shape
+                or x.strides[-1] != x.itemsize
+                or min(x.strides) <= 0
+                or x.dtype != m.dtype
+            ):
                 raise ValueError(f"{name} {x.shape} {x.dtype} does not fit m {m.shape} {m.dtype}")
         real, tag = _TYPES[0] if m.dtype == np.float64 else _TYPES[1]
         step = m.itemsize
