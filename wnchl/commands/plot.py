@@ -69,12 +69,8 @@ def group_runs(runs: list[str], metric: str, x: str) -> dict[str, dict[str, Any]
 
     groups: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
     units: dict[str, str] = {}
-    seen: dict[Path, str] = {}
+    _refuse_twice(runs)  # one run twice would be a band of "2 runs" with no spread
     for run in runs:
-        real = Path(run).resolve()
-        if real in seen:  # one run twice would be a band of "2 runs" with no spread
-            raise WnchlError(f"{run}: given twice (also as {seen[real]})")
-        seen[real] = run
         cfg_path = Path(run) / CONFIG_JSON
         if not cfg_path.exists():
             raise WnchlError(f"{run}: not a run directory (no {CONFIG_JSON})")
@@ -122,17 +118,21 @@ def group_runs(runs: list[str], metric: str, x: str) -> dict[str, dict[str, Any]
     return out
 
 
-def _portfolios(runs: list[str]) -> bool:
-    """True when every directory is a portfolio's, False when none is; a mix is an error,
-    as is a directory given twice."""
-    from wnchl.portfolio import is_portfolio
-
+def _refuse_twice(runs: list[str]) -> None:
     seen: dict[Path, str] = {}
     for run in runs:
         real = Path(run).resolve()
         if real in seen:
             raise WnchlError(f"{run}: given twice (also as {seen[real]})")
         seen[real] = run
+
+
+def _portfolios(runs: list[str]) -> bool:
+    """True when every directory is a portfolio's, False when none is; a mix is an error,
+    as is a directory given twice."""
+    from wnchl.portfolio import is_portfolio
+
+    _refuse_twice(runs)
     kinds = {is_portfolio(r) for r in runs}
     if len(kinds) > 1:
         raise WnchlError(
