@@ -71,15 +71,15 @@ def test_a_fold_of_nothing_leaves_w_and_bad_views_are_refused() -> None:
 
 
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
-def test_the_c_fold_and_numpys_give_the_same_controller(dtype, monkeypatch) -> None:
-    # 3-40-130-2: the first two layers fold into W's rows, the last into Wᵀ's; 20 steps
-    # cross folds at flush_every = 3. The two forms round apart (BLAS), within ~1e-6 of
-    # float32 (1e-12 of float64) over the episode.
-    sizes = (3, 40, 130, 2)
+@pytest.mark.parametrize("sizes,p", [((3, 40, 130, 2), 4), ((1, 5, 1), 1)])
+def test_the_c_fold_and_numpys_give_the_same_controller(dtype, sizes, p, monkeypatch) -> None:
+    # 3-40-130-2: the first two layers fold into W's rows, the last into Wᵀ's; 1-5-1 with
+    # one member: layers of one row or one column. 20 steps cross folds at flush_every =
+    # 3. The two forms round apart (BLAS), within ~1e-6 of float32 (1e-12 of float64).
     rng = np.random.default_rng(7)
     n = sum(sizes)
-    rules = rng.uniform(-1, 1, (4, n, 5)) * [0.1, 1, 1, 1, 1]
-    obs = rng.normal(size=(20, 4, 3))
+    rules = rng.uniform(-1, 1, (p, n, 5)) * [0.1, 1, 1, 1, 1]
+    obs = rng.normal(size=(20, p, sizes[0]))
     opts = ControllerOptions(w0="uniform", seed=3, dtype=np.dtype(dtype))
     runs = []
     for env in ("1", "0"):
