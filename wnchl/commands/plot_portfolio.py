@@ -27,7 +27,8 @@ def portfolio_data(root: str | Path) -> dict[str, Any]:
         manifest = portfolio.read_manifest(root)
     except RunDirError as exc:
         raise WnchlError(str(exc)) from None
-    cfg = manifest.get("config") if isinstance(manifest.get("config"), dict) else {}
+    raw = manifest.get("config")
+    cfg: dict[str, Any] = raw if isinstance(raw, dict) else {}
     searches = []
     for i in range(manifest["searches"]):
         scores = read_scores(portfolio.search_dir(root, i))
@@ -37,7 +38,7 @@ def portfolio_data(root: str | Path) -> dict[str, Any]:
         )
     if not any(len(x) for x, _ in searches):
         raise WnchlError(f"{root}: no search has a held-out test mark yet")
-    made = None
+    made: dict[str, Any] | None = None
     for name in (portfolio.PICK, portfolio.CUT):  # the final pick, else a race's cut
         path = root / name
         if path.is_file():
