@@ -84,7 +84,8 @@ portfolio_runs 0 1 2 3 4 5
 #    validation continued to 12 960; 25 000 in all), estimated at 1002 ± 200 from the ten
 #    portfolio runs' marks against 945 ± 269 for the pairs. Portfolio seeds 0-2 (their
 #    searches retrace the study runs of seeds 0-11 to 4 000). ~3 x 45 min. Seeds 0 and 1
-#    done 2026-12-25 (46 and 47 min): 1043.6 ± 48.7 and 1078.3 ± 233.5 held-out.
+#    done 2026-12-25 (46 and 47 min): 1043.6 ± 48.7 and 1078.3 ± 233.5 held-out; seed 2
+#    (session 21) 1227.1 ± 358.8.
 R=$OUT/portfolio/ant-fast-race
 for s in 0 1 2; do
   [ "${BUDGET:-study}" = tiny ] && break
