@@ -15,8 +15,9 @@ from wnchl.errors import WnchlError
 
 
 def portfolio_data(root: str | Path) -> dict[str, Any]:
-    """{"label", "race_at", "searches": [(x, test means)], "picked", "validation": [means],
-    "evaluations": the portfolio's spend so far, "unit"} from the directory's files."""
+    """{"label", "race_at", "searches": [(x, test means)], "picked" (index or None),
+    "validation" (each search's mean, or None), "pick_episodes", "unit"} from the
+    directory's files."""
     from wnchl import portfolio
     from wnchl.commands.plot import fitness_unit
     from wnchl.heldout import read_scores
@@ -38,15 +39,21 @@ def portfolio_data(root: str | Path) -> dict[str, Any]:
         )
     if not any(len(x) for x, _ in searches):
         raise WnchlError(f"{root}: no search has a held-out test mark yet")
-    made: dict[str, Any] | None = None
+    picked: int | None = None
+    validation: list[float] | None = None
     for name in (portfolio.PICK, portfolio.CUT):  # the final pick, else a race's cut
         path = root / name
         if path.is_file():
             try:
                 made = json.loads(path.read_text(encoding="utf-8"))
-                made["picked_index"], made["policies"]  # noqa: B018 (both must be there)
+                picked = made["picked_index"]
+                validation = [float(v["mean"]) for v in made["policies"]]
+                k = manifest["searches"]
+                ok = isinstance(picked, int) and 0 <= picked < k and len(validation) == k
             except (OSError, ValueError, KeyError, TypeError):
-                raise WnchlError(f"{path}: unreadable pick") from None
+                ok = False
+            if not ok:
+                raise WnchlError(f"{path}: unreadable pick")
             break
     model = cfg.get("model", "?") + (f" mw={cfg['mw']}" if cfg.get("mw") else "")
     race = manifest.get("race_at")
@@ -56,10 +63,9 @@ def portfolio_data(root: str | Path) -> dict[str, Any]:
     return {
         "label": f"{cfg.get('task', '?')} {model}, {kind}, seed {manifest['seed']}",
         "race_at": race,
-        "max_evals": manifest["max_evals"],
         "searches": searches,
-        "picked": None if made is None else int(made["picked_index"]),
-        "validation": None if made is None else [float(p["mean"]) for p in made["policies"]],
+        "picked": picked,
+        "validation": validation,
         "pick_episodes": manifest["pick_episodes"],
         "unit": fitness_unit(cfg) if cfg.get("task") else "fitness",
     }
