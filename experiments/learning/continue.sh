@@ -113,8 +113,11 @@ for s in 0 1 2; do
       --out "$R/seed$s" --progress lines
   fi
 done
-[ "${BUDGET:-study}" = tiny ] || wnchl plot "$R"/seed* --out "$R/races.png" \
-  || echo "note: no race figure (wnchl plot needs matplotlib)"
+if [ "${BUDGET:-study}" != tiny ]; then
+  python tools/race_ratio.py "$OUT/portfolio/ant-fast-race" "$R" > "$OUT/portfolio/race_ratio.md"
+  wnchl plot "$R"/seed* --out "$R/races.png" \
+    || echo "note: no race figure (wnchl plot needs matplotlib)"
+fi
 
 # 5c, continued: the fifth portfolio (seeds 10 and 11).
 [ "${BUDGET:-study}" = tiny ] || portfolio_runs 10 11
