@@ -11,6 +11,7 @@ import sys
 import numpy as np
 import pytest
 from naive import NaiveHL, NaiveNcHL, NaiveWNcHL
+from sanitized import require_sanitizers
 from wnchl.codegen.generate import generate, render_driver
 
 import wnchl
@@ -380,20 +381,9 @@ def test_output_is_deterministic(tmp_path):
     assert outs[0] == outs[1] and "det.c" in outs[0]
 
 
-def _asan_works() -> bool:
-    try:
-        build(
-            {"t.c": "int main(void){return 0;}\n"}, ["t.c"], kind="exe", output="t", flags=SANITIZE
-        )
-    except WnchlError:
-        return False
-    return True
-
-
 @pytest.mark.slow
 def test_sanitizer_driver_matches_python():
-    if not _asan_works():
-        pytest.skip("the C compiler has no -fsanitize=address,undefined runtime")
+    require_sanitizers()
     rng = np.random.default_rng(10)
     for model, dtype, sizes, mw in (
         ("wnchl", "float64", (5, 6, 3), 3),

@@ -4,13 +4,11 @@ and the loops under the sanitizers."""
 
 from __future__ import annotations
 
-import subprocess
-
 import numpy as np
 import pytest
+from sanitized import require_sanitizers, run_driver
 
 import wnchl
-from wnchl import cbridge
 from wnchl.models import nchl_fold
 from wnchl.models.nchl import NcHL
 from wnchl.models.options import ControllerOptions
@@ -140,29 +138,11 @@ int main(void)
 def test_the_fold_is_clean_under_the_sanitizers() -> None:
     # The 32-byte build with and without GNU vectors (NF_VECTORS=0: the scalar path
     # alone), against the definition in the C's order, under address and UB sanitizers.
-    try:
-        cbridge.build(
-            {"t.c": "int main(void){return 0;}\n"},
-            ["t.c"],
-            kind="exe",
-            output="t",
-            flags=cbridge.SANITIZE,
-        )
-    except cbridge.BuildError:
-        pytest.skip("the C compiler has no -fsanitize=address,undefined runtime")
+    require_sanitizers()
     text = nchl_fold.SOURCE.read_text(encoding="utf-8")
     for vectors in ("1", "0"):
         head = f"#define NF_REAL double\n#define NF_TAG f64\n#define NF_VECTORS {vectors}\n"
-        files = {"k.c": head + text, "d.c": _DRIVER}
-        exe = cbridge.build(
-            files,
-            ["k.c", "d.c"],
-            kind="exe",
-            output=f"nf{vectors}",
-            flags=cbridge.SANITIZE + cbridge.STRICT,
-        )
-        out = subprocess.run([str(exe)], capture_output=True, text=True)
-        assert out.returncode == 0 and out.stdout.strip() == "ok", out.stdout + out.stderr
+        run_driver({"k.c": head + text, "d.c": _DRIVER}, ["k.c", "d.c"], f"nf{vectors}")
 
 
 @pytest.mark.parametrize("kernel", ["1", "0"])

@@ -12,6 +12,7 @@ import sys
 
 import numpy as np
 import pytest
+from sanitized import require_sanitizers, run_driver
 
 import wnchl
 from wnchl import cbridge
@@ -347,30 +348,13 @@ int main(void) {
 def test_the_kernel_is_clean_under_the_sanitizers() -> None:
     # The products' loops (their unrolled passes and remainders) and the slot bookkeeping
     # against the definition, under address and undefined-behaviour sanitizers.
-    try:
-        cbridge.build(
-            {"t.c": "int main(void){return 0;}\n"},
-            ["t.c"],
-            kind="exe",
-            output="t",
-            flags=cbridge.SANITIZE,
-        )
-    except cbridge.BuildError:
-        pytest.skip("the C compiler has no -fsanitize=address,undefined runtime")
-    text = wnchl_products.SOURCE.read_text(encoding="utf-8")
-    files = {"k.c": "#define WK_REAL double\n#define WK_TAG f64\n" + text, "d.c": _DRIVER}
-    exe = cbridge.build(
-        files, ["k.c", "d.c"], kind="exe", output="wk", flags=cbridge.SANITIZE + cbridge.STRICT
+    require_sanitizers()
+    kernel = "#define WK_REAL double\n#define WK_TAG f64\n" + wnchl_products.SOURCE.read_text(
+        encoding="utf-8"
     )
-    out = subprocess.run([str(exe)], capture_output=True, text=True)
-    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stdout + out.stderr
+    run_driver({"k.c": kernel, "d.c": _DRIVER}, ["k.c", "d.c"], "wk")
     # The window sums' layer and block sums, against the definition.
-    files = {"k.c": files["k.c"], "w.c": _WINDOW_DRIVER}
-    exe = cbridge.build(
-        files, ["k.c", "w.c"], kind="exe", output="ww", flags=cbridge.SANITIZE + cbridge.STRICT
-    )
-    out = subprocess.run([str(exe)], capture_output=True, text=True)
-    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stdout + out.stderr
+    run_driver({"k.c": kernel, "w.c": _WINDOW_DRIVER}, ["k.c", "w.c"], "ww")
 
 
 # --- the window sums' layer (WindowLayer) and block sums (RowSums) --------------------
