@@ -288,3 +288,24 @@ def test_a_ctrl_c_python_swallows_is_delivered_again() -> None:
     )
     assert proc.returncode == 130, proc.stderr
     assert proc.stderr == "wnchl: interrupted\n", proc.stderr
+
+
+def test_a_stop_wrapped_by_python_is_still_a_stop(monkeypatch, capsys) -> None:
+    # Python 3.11 wraps a Ctrl-C that lands in a class's __set_name__ (while a module
+    # imports) in a RuntimeError; the CLI reports the stop, and other errors still raise.
+    from wnchl import cli
+
+    def wrapped(argv, name):
+        raise RuntimeError("Error calling __set_name__") from KeyboardInterrupt()
+
+    monkeypatch.setattr(cli, "_run", wrapped)
+    assert cli.main(["params"]) == 130
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "interrupted" in err
+
+    def other(argv, name):
+        raise RuntimeError("a bug") from ValueError()
+
+    monkeypatch.setattr(cli, "_run", other)
+    with pytest.raises(RuntimeError, match="a bug"):
+        cli.main(["params"])

@@ -105,6 +105,24 @@ def _redeliver(default: Callable[[Any], object]) -> Callable[[Any], object]:
     return hook
 
 
+def _stopped(name: list[str]) -> int:
+    word = "terminated" if _TERMINATED[0] else "interrupted"
+    print(f"{' '.join(name)}: {word}", file=sys.stderr)
+    return 130
+
+
+def _caused_by_stop(exc: BaseException) -> bool:
+    """Whether ``exc`` was raised because of a Ctrl-C or SIGTERM's stop (its causes)."""
+    seen = set()
+    cur: BaseException | None = exc
+    while cur is not None and id(cur) not in seen:
+        if isinstance(cur, KeyboardInterrupt):
+            return True
+        seen.add(id(cur))
+        cur = cur.__cause__
+    return False
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run one command; user mistakes -> one line and exit 2, Ctrl-C -> exit 130,
     SIGTERM -> the same clean stop and exit 143 (128 + SIGTERM, as a shell reports it)."""
@@ -124,13 +142,17 @@ def main(argv: list[str] | None = None) -> int:
     try:
         rc = _run(argv, name)
     except KeyboardInterrupt:  # at any point, also while the command modules import
-        word = "terminated" if _TERMINATED[0] else "interrupted"
-        print(f"{' '.join(name)}: {word}", file=sys.stderr)
-        rc = 130
+        rc = _stopped(name)
     except BrokenPipeError:  # `wnchl params | head -1`: the reader left; say nothing more
         with contextlib.suppress(OSError):
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         rc = 141
+    except Exception as exc:
+        # Python 3.11 turns a Ctrl-C that lands in a class's __set_name__ (a module's
+        # class body, while it imports) into a RuntimeError caused by it.
+        if not _caused_by_stop(exc):
+            raise
+        rc = _stopped(name)
     finally:
         sys.unraisablehook = unraisable
         if installed:  # (None: a handler not set from Python; the default is the nearest)
