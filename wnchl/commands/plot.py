@@ -118,6 +118,16 @@ def group_runs(runs: list[str], metric: str, x: str) -> dict[str, dict[str, Any]
     return out
 
 
+def check_image_format(fig: Any, out: Path) -> None:
+    """A one-line error when ``out``'s suffix is no format the figure can be saved as."""
+    formats = fig.canvas.get_supported_filetypes()
+    if out.suffix[1:].lower() not in formats:
+        raise WnchlError(
+            f"--out {out}: unknown image format {out.suffix or '(none)'!r} "
+            f"(supported: {', '.join(sorted(formats))})"
+        )
+
+
 def _refuse_twice(runs: list[str]) -> None:
     seen: dict[Path, str] = {}
     for run in runs:
@@ -193,14 +203,11 @@ def run(args: argparse.Namespace) -> int:
         raise
     units = list(dict.fromkeys(g["unit"] for g in groups.values()))
     fig, axes = plt.subplots(1, len(units), figsize=(6.4 * len(units), 4.0), dpi=120, squeeze=False)
-    formats = fig.canvas.get_supported_filetypes()
-    fmt = out.suffix[1:].lower()
-    if fmt not in formats:
+    try:
+        check_image_format(fig, out)
+    except WnchlError:
         plt.close(fig)
-        raise WnchlError(
-            f"--out {out}: unknown image format {out.suffix or '(none)'!r} "
-            f"(supported: {', '.join(sorted(formats))})"
-        )
+        raise
     from matplotlib.ticker import MaxNLocator
 
     for ax, unit in zip(axes[0], units, strict=True):

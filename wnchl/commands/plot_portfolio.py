@@ -99,6 +99,7 @@ def figure(dirs: list[str], out: Path, title: str | None) -> str:
     """Draw every portfolio of ``dirs`` (one panel each) to ``out``; the summary line."""
     from matplotlib.ticker import MaxNLocator
 
+    from wnchl.commands.plot import check_image_format
     from wnchl.experiments.plots import pyplot
     from wnchl.tasks.base import fitness_label
 
@@ -108,12 +109,7 @@ def figure(dirs: list[str], out: Path, title: str | None) -> str:
     rows = -(-len(panels) // cols)
     fig, axes = plt.subplots(rows, cols, figsize=(5.2 * cols, 3.8 * rows), dpi=120, squeeze=False)
     try:
-        formats = fig.canvas.get_supported_filetypes()
-        if out.suffix[1:].lower() not in formats:
-            raise WnchlError(
-                f"--out {out}: unknown image format {out.suffix or '(none)'!r} "
-                f"(supported: {', '.join(sorted(formats))})"
-            )
+        check_image_format(fig, out)
         for ax, data in zip(axes.flat, panels, strict=False):
             draw(ax, data)
             ax.set_xlabel("the search's evaluations (episodes)")
